@@ -1,0 +1,1 @@
+"""brdct_common package."""
