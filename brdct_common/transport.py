@@ -1,0 +1,102 @@
+"""Bus factory: open the python-can bus named by configuration.
+
+Kinds (see ``docs/transport.md``):
+
+- ``"socketcan"``: Linux SocketCAN (``vcan0`` in CI-in-VM and on the desk, ``can0`` on the
+  bench), opened with ``fd=True`` for CAN FD.
+- ``"virtual"``: python-can's in-process bus, for unit tests inside one process.
+- ``"brdct_unix"``: :class:`brdct_common.unix_bus.UnixSocketBus`, the local cross-process
+  stand-in for hosts without SocketCAN.
+- ``"auto"``: ``socketcan`` on ``channel`` (default ``vcan0``) if ``/sys/class/net/<channel>``
+  exists, else ``brdct_unix`` (channel default ``brdct0``).
+
+python-can's ``udp_multicast`` is deliberately not offered: it sends to an IP multicast group,
+i.e. off the loopback, and no traffic may leave the machine.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Optional
+
+import can
+
+__all__ = ["BusOpenError", "BUS_KINDS", "open_bus", "vcan_available", "describe_bus"]
+
+BUS_KINDS = ("auto", "socketcan", "virtual", "brdct_unix")
+DEFAULT_SOCKETCAN_CHANNEL = "vcan0"
+DEFAULT_UNIX_CHANNEL = "brdct0"
+DEFAULT_VIRTUAL_CHANNEL = "brdct_virtual"
+
+
+class BusOpenError(RuntimeError):
+    """A bus could not be opened; the message names interface, channel and the OS error."""
+
+    def __init__(self, interface: str, channel: Optional[str], reason: str) -> None:
+        self.interface = interface
+        self.channel = channel
+        self.reason = reason
+        super().__init__(f"cannot open CAN bus interface={interface} channel={channel}: {reason}")
+
+
+def vcan_available(channel: str = DEFAULT_SOCKETCAN_CHANNEL) -> bool:
+    """True if a SocketCAN network interface ``channel`` exists on this host."""
+    return bool(channel) and "/" not in channel and os.path.exists(f"/sys/class/net/{channel}")
+
+
+def _error_text(exc: BaseException) -> str:
+    cause = exc.__cause__ or exc.__context__
+    text = f"{type(exc).__name__}: {exc}"
+    if isinstance(cause, OSError) and str(cause) not in str(exc):
+        text += f" ({type(cause).__name__}: {cause})"
+    return " ".join(text.split())  # one line
+
+
+def open_bus(kind: str = "auto", channel: Optional[str] = None, fd: bool = True, **kw: Any) -> can.BusABC:
+    """Open a CAN bus of ``kind`` on ``channel``.
+
+    :param kind: one of :data:`BUS_KINDS`.
+    :param channel: interface/channel name; default per kind (vcan0, brdct0, brdct_virtual).
+    :param fd: CAN FD enabled (default True; the DBC uses FD frames).
+    :param kw: passed to ``can.Bus`` (e.g. ``receive_own_messages``, ``can_filters``,
+        ``socket_dir`` for brdct_unix).
+    :raises BusOpenError: one-line message naming interface, channel and the OS error.
+    :raises ValueError: unknown ``kind``.
+    """
+    if kind not in BUS_KINDS:
+        raise ValueError(f"open_bus: unknown bus kind {kind!r}; expected one of {', '.join(BUS_KINDS)}")
+    if kind == "auto":
+        candidate = channel or DEFAULT_SOCKETCAN_CHANNEL
+        if vcan_available(candidate):
+            kind, channel = "socketcan", candidate
+        else:
+            # brdct_unix channel names are independent of SocketCAN names; an explicit channel
+            # is kept so two processes given the same name meet on the same bus.
+            kind, channel = "brdct_unix", channel or DEFAULT_UNIX_CHANNEL
+    if kind == "socketcan":
+        channel = channel or DEFAULT_SOCKETCAN_CHANNEL
+        kwargs = dict(kw, fd=fd)
+    elif kind == "virtual":
+        channel = channel or DEFAULT_VIRTUAL_CHANNEL
+        kwargs = dict(kw)
+        kwargs.setdefault("receive_own_messages", False)
+        protocol = can.CanProtocol.CAN_FD if fd else can.CanProtocol.CAN_20
+        kwargs.setdefault("protocol", protocol)
+    else:
+        channel = channel or DEFAULT_UNIX_CHANNEL
+        kwargs = dict(kw, fd=fd)
+    try:
+        return can.Bus(interface=kind, channel=channel, **kwargs)
+    except (OSError, can.CanError, ValueError, ImportError) as exc:
+        reason = _error_text(exc)
+        if kind == "socketcan" and not vcan_available(channel):
+            reason += f"; no such network interface (/sys/class/net/{channel} does not exist)"
+        raise BusOpenError(kind, channel, reason) from exc
+
+
+def describe_bus(bus: can.BusABC) -> str:
+    """One-line human description: interface class, channel, protocol (classic/FD)."""
+    protocol = getattr(bus, "protocol", None)
+    proto_name = getattr(protocol, "name", str(protocol))
+    info = getattr(bus, "channel_info", "") or ""
+    return f"{type(bus).__name__} [{info}] protocol={proto_name}"
