@@ -1,0 +1,333 @@
+"""Recording of CAN traffic and decoded signals, and reading recordings back.
+
+- :class:`CanRecorder`: every frame to python-can's writers, by file suffix through
+  ``can.Logger``: ``.blf`` (Vector binary logging format, ``BLFWriter``), ``.asc`` (Vector
+  ASCII, ``ASCWriter``) and ``.log`` (candump / can-utils, ``CanutilsLogWriter``). FD, BRS and
+  ESI flags are kept in all three.
+- :class:`SignalRecorder`: decoded signals to a columnar CSV file with a fixed header
+  (``time_s`` first).
+- :func:`read_can_log`, :func:`decode_log`, :func:`read_signals`: read recordings for
+  experiments and end-to-end tests.
+
+Buffering and exit paths: ``BLFWriter`` collects objects in a 128 KiB container and compresses
+it when full or on ``stop()``; the file header (object count, file size) is only written by
+``stop()``. ``CanRecorder.close()`` (idempotent) must therefore run on every exit path: use
+the context manager, a ``finally`` block, or call it from the SIGINT/SIGTERM handler. A
+process killed with SIGKILL loses the BLF container in memory; the ``.log`` file loses at
+most the lines not yet flushed (``flush()`` flushes all writers, including the current BLF
+container) and :func:`read_can_log` tolerates its truncated last line.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Iterator, Optional, Sequence
+
+import can
+import numpy as np
+
+__all__ = [
+    "CanRecorder",
+    "SignalRecorder",
+    "DecodedLog",
+    "read_can_log",
+    "decode_log",
+    "read_signals",
+    "CAN_FORMATS",
+]
+
+CAN_FORMATS = ("blf", "asc", "log")
+
+
+class CanRecorder:
+    """Write every frame to one file per format in ``out_dir`` (``<basename>.<fmt>``).
+
+    :param out_dir: directory (created if missing).
+    :param basename: file stem, default ``"can"``.
+    :param formats: subset of :data:`CAN_FORMATS`.
+    :param writer_kwargs: optional ``{fmt: {kwarg: value}}`` passed to the python-can writer.
+
+    ``on_message(msg)`` is also available as ``on_message_received`` so the recorder can be
+    used as a ``can.Listener`` with ``can.Notifier``.
+    """
+
+    def __init__(
+        self,
+        out_dir: str | os.PathLike,
+        basename: str = "can",
+        formats: Sequence[str] = CAN_FORMATS,
+        writer_kwargs: Optional[dict] = None,
+    ) -> None:
+        formats = tuple(formats)
+        if not formats:
+            raise ValueError("CanRecorder: formats must name at least one of blf, asc, log")
+        for fmt in formats:
+            if fmt not in CAN_FORMATS:
+                raise ValueError(f"CanRecorder: unknown format {fmt!r}; expected one of {', '.join(CAN_FORMATS)}")
+        os.makedirs(out_dir, exist_ok=True)
+        self.paths = {fmt: os.path.join(os.fspath(out_dir), f"{basename}.{fmt}") for fmt in formats}
+        self.frames = 0
+        self._closed = False
+        kwargs = writer_kwargs or {}
+        self._writers: list = []
+        try:
+            for fmt in formats:
+                self._writers.append(can.Logger(self.paths[fmt], **kwargs.get(fmt, {})))
+        except Exception:
+            self.close()
+            raise
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def on_message(self, msg: can.Message) -> None:
+        """Record one frame in every format."""
+        if self._closed:
+            raise ValueError(f"CanRecorder: on_message after close ({', '.join(self.paths.values())})")
+        for writer in self._writers:
+            writer.on_message_received(msg)
+        self.frames += 1
+
+    on_message_received = on_message
+
+    def flush(self) -> None:
+        """Push buffered data to the files (also writes the current BLF container)."""
+        if self._closed:
+            return
+        for writer in self._writers:
+            if isinstance(writer, can.BLFWriter):
+                # BLFWriter has no public "write the pending container" call; _flush() is what
+                # it uses itself when a container is full.
+                writer._flush()
+            writer.file.flush()
+
+    def close(self) -> None:
+        """Finish and close every file (idempotent; safe from a signal handler or finally)."""
+        if self._closed:
+            return
+        self._closed = True
+        first_error: Optional[BaseException] = None
+        for writer in self._writers:
+            try:
+                writer.stop()
+            except Exception as exc:  # close the remaining files before reporting
+                first_error = first_error or exc
+        if first_error is not None:
+            raise first_error
+
+    stop = close
+
+    def __enter__(self) -> "CanRecorder":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class SignalRecorder:
+    """Columnar CSV of decoded signals: header ``time_s,<columns...>``, one row per sample.
+
+    Per row the caller fills a preallocated list of floats (``recorder.row``, or any
+    sequence of the same length) with ``row[0] = time_s`` and the columns in order, then calls
+    :meth:`append`. Rows are copied into a fixed-size in-memory chunk (no allocation per row)
+    and written when the chunk is full, on :meth:`flush` and on :meth:`close`.
+
+    :param path: CSV file path (overwritten).
+    :param columns: column names after ``time_s`` (unique, no commas).
+    :param chunk_rows: rows per chunk (default 2000 = 1 s at 0.5 ms).
+    """
+
+    def __init__(self, path: str | os.PathLike, columns: Sequence[str], chunk_rows: int = 2000) -> None:
+        columns = tuple(str(c) for c in columns)
+        if not columns:
+            raise ValueError("SignalRecorder: columns must not be empty")
+        names = ("time_s",) + columns
+        if len(set(names)) != len(names):
+            raise ValueError(f"SignalRecorder: duplicate column names in {names!r}")
+        for name in names:
+            if "," in name or "\n" in name or not name:
+                raise ValueError(f"SignalRecorder: invalid column name {name!r}")
+        if chunk_rows < 1:
+            raise ValueError(f"SignalRecorder: chunk_rows must be >= 1, got {chunk_rows!r}")
+        self.path = os.fspath(path)
+        self.columns = names
+        self.width = len(names)
+        self.chunk_rows = int(chunk_rows)
+        self.row = [0.0] * self.width
+        self._chunk = [0.0] * (self.width * self.chunk_rows)
+        self._fill = 0  # rows in the chunk
+        self.rows_written = 0
+        self._file = open(self.path, "w", encoding="ascii", newline="\n")
+        self._file.write(",".join(names) + "\n")
+        self._file.flush()
+        self._closed = False
+
+    def append(self, row: Sequence[float]) -> None:
+        """Copy one row (``time_s`` first, then the columns) into the chunk."""
+        width = self.width
+        start = self._fill * width
+        self._chunk[start:start + width] = row
+        self._fill += 1
+        if self._fill == self.chunk_rows:
+            self._write_chunk()
+
+    def _write_chunk(self) -> None:
+        n = self._fill
+        if n == 0:
+            return
+        block = np.asarray(self._chunk[: n * self.width], dtype=float).reshape(n, self.width)
+        np.savetxt(self._file, block, fmt="%.17g", delimiter=",")
+        self._fill = 0
+        self.rows_written += n
+
+    def flush(self) -> None:
+        """Write the partial chunk and flush the file."""
+        if self._closed:
+            return
+        self._write_chunk()
+        self._file.flush()
+
+    def close(self) -> None:
+        """Write remaining rows and close (idempotent)."""
+        if self._closed:
+            return
+        try:
+            self._write_chunk()
+        finally:
+            self._closed = True
+            self._file.close()
+
+    def __enter__(self) -> "SignalRecorder":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def read_signals(path: str | os.PathLike) -> dict:
+    """Read a :class:`SignalRecorder` CSV into ``{column: numpy array}``.
+
+    A last line with the wrong number of fields (process killed mid-write) is ignored.
+    """
+    with open(path, encoding="ascii") as f:
+        header = f.readline().rstrip("\n")
+        if not header:
+            raise ValueError(f"read_signals: {path}: empty file, no header")
+        names = header.split(",")
+        lines = f.read().split("\n")
+    rows = []
+    for number, line in enumerate(lines, start=2):
+        if not line:
+            continue
+        fields = line.split(",")
+        if len(fields) != len(names):
+            if number == len(lines) + 1:  # truncated last line
+                continue
+            raise ValueError(f"read_signals: {path}: line {number} has {len(fields)} fields, header has {len(names)}")
+        rows.append([float(x) for x in fields])
+    data = np.array(rows, dtype=float).reshape(-1, len(names))
+    return {name: data[:, i].copy() for i, name in enumerate(names)}
+
+
+def _iter_log(path: str | os.PathLike, problems: Optional[list]) -> Iterator[can.Message]:
+    """Messages of a recording; a truncated tail is reported in ``problems`` (or raised)."""
+    path = os.fspath(path)
+    if path.endswith(".log"):
+        with open(path, encoding="ascii", errors="replace") as f:
+            text = f.read()
+        if text and not text.endswith("\n"):
+            cut = text.rfind("\n") + 1
+            if problems is None:
+                raise ValueError(f"read_can_log: {path}: truncated last line {text[cut:]!r}")
+            problems.append(f"{path}: truncated last line {text[cut:]!r} ignored")
+            text = text[:cut]
+        reader: Iterable[can.Message] = can.CanutilsLogReader(io.StringIO(text))
+    elif path.endswith(".asc"):
+        reader = can.LogReader(path, relative_timestamp=False)
+    else:
+        reader = can.LogReader(path)
+    try:
+        for msg in reader:
+            yield msg
+    except Exception as exc:  # corrupt or truncated tail (e.g. BLF of a killed process)
+        if problems is None:
+            raise
+        problems.append(f"{path}: reading stopped: {type(exc).__name__}: {exc}")
+    finally:
+        stop = getattr(reader, "stop", None)
+        if stop is not None:
+            stop()
+
+
+def read_can_log(path: str | os.PathLike, strict: bool = True) -> Iterator[can.Message]:
+    """Iterate the frames of a ``.log``/``.blf``/``.asc`` (any format ``can.LogReader`` opens).
+
+    With ``strict=False`` a truncated last line / unreadable tail ends the iteration silently
+    instead of raising.
+    """
+    return _iter_log(path, None if strict else [])
+
+
+@dataclass
+class DecodedLog:
+    """Result of :func:`decode_log`.
+
+    ``messages[name]`` maps signal name -> array of physical values, plus ``"timestamp_s"``
+    (frame timestamps in s). Counters tell what was not decoded.
+    """
+
+    messages: dict = field(default_factory=dict)
+    frames_total: int = 0
+    frames_decoded: int = 0
+    frames_unknown_id: int = 0
+    frames_failed: int = 0
+    problems: list = field(default_factory=list)
+
+    def __getitem__(self, name: str) -> dict:
+        return self.messages[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.messages
+
+
+def decode_log(path: str | os.PathLike, db: Any, max_problems: int = 20) -> DecodedLog:
+    """Decode every frame of a recording with the cantools database ``db``.
+
+    Unknown ids are counted in ``frames_unknown_id``; frames cantools cannot decode (wrong
+    length, ...) in ``frames_failed`` with the first ``max_problems`` reasons in ``problems``.
+    A truncated last line is tolerated and noted in ``problems``.
+    """
+    result = DecodedLog()
+    columns: dict = {}
+    for msg in _iter_log(path, result.problems):
+        result.frames_total += 1
+        try:
+            definition = db.get_message_by_frame_id(msg.arbitration_id)
+        except KeyError:
+            result.frames_unknown_id += 1
+            continue
+        try:
+            values = definition.decode(bytes(msg.data), decode_choices=False)
+        except Exception as exc:
+            result.frames_failed += 1
+            if len(result.problems) < max_problems:
+                result.problems.append(
+                    f"frame id 0x{msg.arbitration_id:X} ({definition.name}) at t={msg.timestamp:.6f} s: {type(exc).__name__}: {exc}"
+                )
+            continue
+        cols = columns.get(definition.name)
+        if cols is None:
+            cols = {"timestamp_s": []}
+            for sig in definition.signals:
+                cols[sig.name] = []
+            columns[definition.name] = cols
+        cols["timestamp_s"].append(msg.timestamp)
+        for name, value in values.items():
+            cols[name].append(float(value))
+        result.frames_decoded += 1
+    for name, cols in columns.items():
+        result.messages[name] = {sig: np.asarray(vals, dtype=float) for sig, vals in cols.items()}
+    return result
