@@ -71,18 +71,23 @@ class MessageTiming:
     lockstep_only: bool
 
 
-def load_database(path: str | Path | None = None) -> cantools.database.can.Database:
-    """Load the DBC at ``path`` (default :data:`DEFAULT_DBC_PATH`) with strict cantools checks.
+def load_database(path: str | Path | None = None, strict: bool = True) -> cantools.database.can.Database:
+    """Load the DBC at ``path`` (default :data:`DEFAULT_DBC_PATH`).
 
-    Raises :class:`DbcError` naming the file when it is missing or cannot be parsed.
+    ``strict`` enables cantools' own checks (overlapping signals, signals beyond the payload);
+    :func:`lint_database` tests load with ``strict=False`` so that lint can report them.
+    Raises :class:`DbcError` naming the file when it is missing, cannot be parsed, or defines
+    no message.
     """
     dbc_path = Path(path) if path is not None else DEFAULT_DBC_PATH
     if not dbc_path.is_file():
         raise DbcError(f"DBC file not found: {dbc_path}")
     try:
-        db = cantools.database.load_file(str(dbc_path), database_format="dbc", strict=True)
+        db = cantools.database.load_file(str(dbc_path), database_format="dbc", strict=strict)
     except Exception as exc:  # cantools raises several types (ParseError, Error, ValueError)
         raise DbcError(f"cannot load DBC file {dbc_path}: {exc}") from exc
+    if not db.messages:
+        raise DbcError(f"DBC file {dbc_path} defines no message")
     return db
 
 
