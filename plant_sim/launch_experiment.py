@@ -21,33 +21,10 @@ from dataclasses import dataclass, field
 
 from .bench import ACT_CURRENT, PS_SPEED, Bench
 from .params import BenchParams
+from .local_servo import LocalPositionServo
 from .sensors import BenchSensors
 
 RPM = 2.0 * math.pi / 60.0
-
-
-class LocalPositionServo:
-    """PD position servo with load feed-forward for the actuator, standing in for the firmware's
-    actuator loop when the plant runs alone. Uses only the encoder (velocity by a filtered
-    backward difference), like the real controller would."""
-
-    def __init__(self, bench: Bench, bandwidth_hz: float = 20.0, damping: float = 0.9):
-        w = 2.0 * math.pi * bandwidth_hz
-        self.bench = bench
-        self.kp = bench.m_eq * w * w / bench.screw_gain          # A/m
-        self.kd = 2.0 * damping * bench.m_eq * w / bench.screw_gain  # A/(m/s)
-        self.x_prev = 0.0
-        self.v_f = 0.0
-        self.m_per_count = bench.params.actuator.screw_lead / bench.params.sensors.counts_per_rev
-
-    def current(self, target_x: float, encoder_count: int, force_meas: float, dt: float) -> float:
-        x = encoder_count * self.m_per_count
-        v = (x - self.x_prev) / dt
-        self.x_prev = x
-        self.v_f += (v - self.v_f) * 0.2
-        i = self.kp * (target_x - x) - self.kd * self.v_f + force_meas / self.bench.screw_gain
-        lim = self.bench.params.actuator.current_limit
-        return max(-lim, min(lim, i))
 
 
 @dataclass
