@@ -1,0 +1,480 @@
+"""Offline synthesis of the inertia-phase H-infinity loop-shaping shift controller (sec 3.2.2).
+
+Procedure (McFarlane & Glover 1990; Skogestad & Postlethwaite 2005, sec 9.4):
+
+1. Plant G(s): eq 27 (tools.reduced_model), u = [T_ps, T_c2] (Nm), y = [slip (rad/s), T_d (Nm)].
+2. Pre-compensator W(s) = W_dec * W_1(s) (eq 28, G_s = G W; the paper writes W G, for a MIMO
+   input-side pre-compensator the product is G W):
+   * W_dec: static decoupler [[1, d12], [0, 1]] with d12 = -G_12(0)/G_11(0): T_ps follows
+     T_c2 so that clutch torque does not move the slip at low frequency (G is upper triangular:
+     T_ps does not reach T_d while the clutch slips).
+   * W_1 = diag(w_slip, w_Td): w_slip = k1 (s + w_I)/s (the plant already integrates the slip);
+     w_Td = k2 (s + w_I)/s^2 * N(s), N(s) a partial inverse of the shuffle resonance of the
+     drive shaft (5.9 Hz, zeta 0.09) that moves it to 3 w_n with zeta 0.7 but keeps
+     zeta_n = 0.15 of the numerator so that the loop still damps the mode (0.093 -> 0.116).
+   * k1, k2 put the diagonal of G_s at |.| = 1 at w_c = 2 pi 5 Hz, so that G_s approximates
+     the desired loop G_d(s) = w_c' (s + w_I)/s^2 (integral action, -20 dB/dec at crossover,
+     Fig 13), w_I = w_c/5.
+3. Glover-McFarlane normalised-coprime-factor robust stabilisation of G_s (eq 31) with
+   scipy Riccati solvers (python-control 0.10 has hinfsyn/h2syn/mixsyn/augw only and slycot
+   0.7 wraps SB10AD/DD/FD/HD/JD/YD but not the loop-shaping routines SB10ID/KD, so the
+   closed-form central controller is implemented here), gamma = 1.1 gamma_min.
+4. K = W K_inf (eq 29), sign-flipped to act on the error e = r - y (negative feedback):
+   Delta u = K e. Discretised with Tustin prewarped at w_c, Ts = 0.5 ms (see
+   :func:`discretise_controller`).
+5. Checks: discrete closed loop with the ZOH plant, with and without one tick of transport
+   delay (CAN round trip); crossover; loop-at-a-time margins; sensitivity peak.
+
+Writes firmware_py/generated/hinf_coefficients.json (schema "brdct-hinf/1").
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import hashlib
+import json
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import scipy.linalg as sla
+
+from tools.reduced_model import DrivetrainParams, load_drivetrain_params, reduced_state_space
+
+SCHEMA = "brdct-hinf/1"
+TS_S = 0.0005
+DEFAULT_PARAMS = "params/bench_brdct.toml"
+DEFAULT_OUT = "firmware_py/generated/hinf_coefficients.json"
+DEFAULT_PLOTS = "out/hinf"
+#: Command limits of the runtime (Nm): PMSM torque limit; the clutch only transmits >= 0.
+OUTPUT_LIMITS_NM = {"T_ps": (-150.0, 150.0), "T_c2": (0.0, 150.0)}
+GAMMA_MAX = 4.0
+
+
+@dataclass(frozen=True)
+class ShapingSpec:
+    """Loop-shaping choices (frequencies in Hz, ratios dimensionless)."""
+
+    crossover_hz: float = 5.0          # desired crossover of G_d (sec 3.2.2)
+    integral_ratio: float = 5.0        # w_I = w_c / integral_ratio
+    notch_zeta_num: float = 0.15       # damping kept in the numerator of N(s)
+    notch_target_ratio: float = 3.0    # N(s) places the resonance at this multiple of w_n
+    notch_target_zeta: float = 0.7
+    gamma_factor: float = 1.1          # gamma = gamma_factor * gamma_min
+    anti_windup_weight: float = 1.0e-2  # R/Q of the DARE that sets the anti-windup gain
+
+
+@dataclass
+class HinfDesign:
+    """Result of :func:`design`; continuous systems are control.StateSpace objects."""
+
+    params: DrivetrainParams
+    spec: ShapingSpec
+    G: ct.StateSpace
+    W: ct.StateSpace
+    Gs: ct.StateSpace
+    Kinf: ct.StateSpace
+    K: ct.StateSpace            # negative-feedback controller, Delta u = K (r - y)
+    Kd: ct.StateSpace           # K discretised (Tustin, prewarp at w_c)
+    gamma_min: float
+    gamma: float
+    w_I: float
+    k_gain: tuple
+    d12: float
+    checks: dict = field(default_factory=dict)
+
+
+def shuffle_mode(A: np.ndarray) -> tuple[float, float]:
+    """Natural frequency [rad/s] and damping of the drive-shaft (shuffle) mode of eq 27's A."""
+    ev = np.linalg.eigvals(A)
+    lam = ev[np.argmax(ev.imag)]
+    wn = float(abs(lam))
+    return wn, float(-lam.real / wn)
+
+
+def shaping_weight(G: ct.StateSpace, spec: ShapingSpec):
+    """Pre-compensator W = W_dec * diag(w_slip, w_Td) of eq 28 (see module docstring).
+
+    Returns (W, d12, (k1, k2), w_I).
+    """
+    s = ct.tf("s")
+    wc = 2.0 * np.pi * spec.crossover_hz
+    w_I = wc / spec.integral_ratio
+    g0 = G(1e-6j)
+    d12 = float(np.real(-g0[0, 1] / g0[0, 0]))
+    wn, zeta_p = shuffle_mode(G.A)
+    wd = spec.notch_target_ratio * wn
+    notch = (s**2 + 2 * spec.notch_zeta_num * wn * s + wn**2) / (
+        s**2 + 2 * spec.notch_target_zeta * wd * s + wd**2
+    ) * (wd / wn) ** 2
+    w1 = (s + w_I) / s
+    w2 = (s + w_I) / s**2 * notch
+    g11 = ct.tf(ct.ss(G[0, 0]))
+    g22 = ct.tf(ct.ss(G[1, 1]))
+    k1 = 1.0 / abs(complex((g11 * w1)(1j * wc)))
+    k2 = 1.0 / abs(complex((g22 * w2)(1j * wc)))
+    W1 = ct.append(ct.ss(k1 * w1), ct.ss(k2 * w2))
+    Wdec = ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.array([[1.0, d12], [0.0, 1.0]]))
+    W = ct.minreal(Wdec * W1, verbose=False)
+    return W, d12, (float(k1), float(k2)), float(w_I)
+
+
+def desired_loop(spec: ShapingSpec) -> ct.TransferFunction:
+    """Desired loop G_d(s) = k (s + w_I)/s^2 with |G_d(j w_c)| = 1 (Fig 13), SISO."""
+    s = ct.tf("s")
+    wc = 2.0 * np.pi * spec.crossover_hz
+    w_I = wc / spec.integral_ratio
+    gd = (s + w_I) / s**2
+    return gd / abs(complex(gd(1j * wc)))
+
+
+def ncf_robust_controller(Gs: ct.StateSpace, gamma_factor: float = 1.1):
+    """Glover-McFarlane robust stabilisation of the normalised coprime factors of G_s (eq 31).
+
+    Shaped plant (A, B, C, D). With S = I + D'D, R = I + DD' and A_r = A - B S^-1 D' C
+    (Skogestad & Postlethwaite 2005, eqs 9.64-9.68; McFarlane & Glover 1990):
+      GCARE  A_r' X + X A_r - X B S^-1 B' X + C' R^-1 C = 0
+      GFARE  A_r Z + Z A_r' - Z C' R^-1 C Z + B S^-1 B' = 0
+      gamma_min = sqrt(1 + rho(X Z)),  gamma = gamma_factor * gamma_min
+      F = -S^-1 (D' C + B' X),  L = (1 - gamma^2) I + X Z
+      A_K = A + B F + gamma^2 (L')^-1 Z C' (C + D F),  B_K = gamma^2 (L')^-1 Z C',
+      C_K = B' X,  D_K = -D'                                                  (eq 9.67)
+    The controller is for POSITIVE feedback, u = K_inf y.
+    Returns (K_inf, gamma_min, gamma).
+    """
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (Gs.A, Gs.B, Gs.C, Gs.D))
+    n = A.shape[0]
+    S = np.eye(B.shape[1]) + D.T @ D
+    R = np.eye(C.shape[0]) + D @ D.T
+    Si = np.linalg.inv(S)
+    Ri = np.linalg.inv(R)
+    Ar = A - B @ Si @ D.T @ C
+    X = sla.solve_continuous_are(Ar, B, C.T @ Ri @ C, S)
+    Z = sla.solve_continuous_are(Ar.T, C.T, B @ Si @ B.T, R)
+    gamma_min = float(np.sqrt(1.0 + np.max(np.abs(np.linalg.eigvals(X @ Z)))))
+    gamma = gamma_factor * gamma_min
+    F = -Si @ (D.T @ C + B.T @ X)
+    L = (1.0 - gamma**2) * np.eye(n) + X @ Z
+    LiT = np.linalg.inv(L.T)
+    Ak = A + B @ F + gamma**2 * LiT @ Z @ C.T @ (C + D @ F)
+    Bk = gamma**2 * LiT @ Z @ C.T
+    Ck = B.T @ X
+    Dk = -D.T
+    return ct.ss(Ak, Bk, Ck, Dk), gamma_min, float(gamma)
+
+
+def discretise_controller(K: ct.StateSpace, Ts: float, prewarp_hz: float) -> ct.StateSpace:
+    """Tustin (bilinear) discretisation prewarped at the crossover.
+
+    Why Tustin on the controller: it maps the stable continuous controller to a stable
+    discrete one, keeps the integrators at z = 1 and matches the frequency response exactly at
+    the prewarp frequency (the crossover, where the robustness margin is decided). ZOH would
+    be exact only for a piecewise-constant controller input, which the sampled error is not.
+    At Ts = 0.5 ms and 5 Hz the two differ by w Ts = 0.016 rad, so the choice is not critical.
+    """
+    return ct.c2d(K, Ts, method="tustin", prewarp_frequency=2.0 * np.pi * prewarp_hz)
+
+
+def anti_windup_gain(Kd: ct.StateSpace, weight: float) -> np.ndarray:
+    """Back-calculation gain L_aw (n x 2) of the observer-form anti-windup.
+
+    The runtime updates x+ = A x + B e + L_aw (u_sat - u_unsat); while saturated the state
+    evolves with A - L_aw C, which must be Schur. L_aw is the steady Kalman-predictor gain of
+    (A, C) from the DARE with Q = I, R = weight I (Astrom & Wittenmark, "observer" anti-windup).
+    """
+    A, C = np.asarray(Kd.A), np.asarray(Kd.C)
+    n = A.shape[0]
+    R = weight * np.eye(C.shape[0])
+    P = sla.solve_discrete_are(A.T, C.T, np.eye(n), R)
+    return A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+
+
+def discrete_closed_loop(Gd_sys: ct.StateSpace, Kd: ct.StateSpace, delay_ticks: int) -> np.ndarray:
+    """State matrix of the sampled loop: ZOH plant, controller Delta u = K (r - y), and
+    `delay_ticks` (0 or 1) samples of transport delay on the command (CAN round trip)."""
+    Ap, Bp, Cp = (np.asarray(m) for m in (Gd_sys.A, Gd_sys.B, Gd_sys.C))
+    Ak, Bk, Ck, Dk = (np.asarray(m) for m in (Kd.A, Kd.B, Kd.C, Kd.D))
+    n_p, n_k, m = Ap.shape[0], Ak.shape[0], Bp.shape[1]
+    if delay_ticks == 0:
+        # u = Ck xk - Dk Cp xp ; xp+ = Ap xp + Bp u ; xk+ = Ak xk - Bk Cp xp
+        top = np.hstack([Ap - Bp @ Dk @ Cp, Bp @ Ck])
+        bot = np.hstack([-Bk @ Cp, Ak])
+        return np.vstack([top, bot])
+    if delay_ticks == 1:
+        # state [xp, xk, ud], ud = u of the previous tick
+        r1 = np.hstack([Ap, np.zeros((n_p, n_k)), Bp])
+        r2 = np.hstack([-Bk @ Cp, Ak, np.zeros((n_k, m))])
+        r3 = np.hstack([-Dk @ Cp, Ck, np.zeros((m, m))])
+        return np.vstack([r1, r2, r3])
+    raise ValueError(f"delay_ticks must be 0 or 1, got {delay_ticks!r}")
+
+
+def spectral_radius(M: np.ndarray) -> float:
+    """Largest eigenvalue modulus."""
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def _crossings_hz(w: np.ndarray, mag: np.ndarray) -> list[float]:
+    idx = np.where(np.diff(np.sign(mag - 1.0)))[0]
+    # log-linear interpolation of the crossing
+    out = []
+    for i in idx:
+        a, b = np.log(mag[i]), np.log(mag[i + 1])
+        t = a / (a - b)
+        out.append(float(np.exp(np.log(w[i]) + t * (np.log(w[i + 1]) - np.log(w[i]))) / (2 * np.pi)))
+    return out
+
+
+def freq_grid() -> np.ndarray:
+    """Evaluation grid 0.01 Hz .. 1 kHz [rad/s]."""
+    return np.logspace(np.log10(2 * np.pi * 0.01), np.log10(2 * np.pi * 1000.0), 3000)
+
+
+def singular_values(sys, w: np.ndarray) -> np.ndarray:
+    """Singular values of a continuous system over w, shape (len(w), min(ny, nu))."""
+    r = sys(1j * w)
+    r = np.asarray(r).reshape(sys.noutputs, sys.ninputs, len(w))
+    return np.array([np.linalg.svd(r[:, :, i], compute_uv=False) for i in range(len(w))])
+
+
+def loop_checks(G: ct.StateSpace, K: ct.StateSpace, Gs: ct.StateSpace) -> dict:
+    """Crossovers and margins of the continuous design.
+
+    Loop-at-a-time margins are taken at the plant input with the other loop closed:
+    l_i = M_ii - M_ij M_ji / (1 + M_jj), M = K G (negative feedback).
+    """
+    w = freq_grid()
+    Lo = np.asarray((G * K)(1j * w)).reshape(2, 2, len(w))
+    Gsr = np.asarray(Gs(1j * w)).reshape(2, 2, len(w))
+    Mi = np.asarray((K * G)(1j * w)).reshape(2, 2, len(w))
+    out = {"shaped_crossover_hz": {}, "loop_crossover_hz": {}, "margins": {}}
+    names = ("slip", "drive_torque")
+    for i, name in enumerate(names):
+        out["shaped_crossover_hz"][name] = _crossings_hz(w, np.abs(Gsr[i, i]))
+        out["loop_crossover_hz"][name] = _crossings_hz(w, np.abs(Lo[i, i]))
+    for i, name in enumerate(("T_ps", "T_c2")):
+        j = 1 - i
+        li = Mi[i, i] - Mi[i, j] * Mi[j, i] / (1.0 + Mi[j, j])
+        gm, pm, _sm, wpc, wgc, _wms = ct.stability_margins(ct.frd(li, w))
+        out["margins"][name] = {
+            "gain_margin_db": float(20 * np.log10(gm)) if np.isfinite(gm) and gm > 0 else float("inf"),
+            "phase_margin_deg": float(pm),
+            "gain_crossover_hz": float(wgc / (2 * np.pi)) if np.isfinite(wgc) else float("nan"),
+        }
+    I2 = np.eye(2)
+    Smax = max(np.linalg.svd(np.linalg.inv(I2 + Lo[:, :, k]), compute_uv=False)[0] for k in range(len(w)))
+    Tmax = max(
+        np.linalg.svd(Lo[:, :, k] @ np.linalg.inv(I2 + Lo[:, :, k]), compute_uv=False)[0] for k in range(len(w))
+    )
+    out["sensitivity_peak"] = float(Smax)
+    out["complementary_sensitivity_peak"] = float(Tmax)
+    cl = ct.feedback(G * K, np.eye(2))
+    poles = cl.poles()
+    out["continuous_closed_loop_max_real"] = float(np.max(poles.real))
+    out["closed_loop_min_damping"] = float(np.min(-poles.real / np.abs(poles)))
+    return out
+
+
+def design(p: DrivetrainParams, spec: ShapingSpec = ShapingSpec(), Ts: float = TS_S) -> HinfDesign:
+    """Full synthesis: weights, GM controller, K = W K_inf (eq 29), discretisation, checks."""
+    A, B, C, D, _E = reduced_state_space(p)
+    G = ct.ss(A, B, C, D)
+    W, d12, kg, w_I = shaping_weight(G, spec)
+    Gs = ct.minreal(G * W, verbose=False)
+    Kinf, gmin, gamma = ncf_robust_controller(Gs, spec.gamma_factor)
+    # u = W K_inf y (positive feedback) == Delta u = (-W K_inf) e with e = r - y
+    K = ct.minreal(-1.0 * (W * Kinf), verbose=False)
+    Kd = discretise_controller(K, Ts, spec.crossover_hz)
+    checks = loop_checks(G, K, Gs)
+    Gzoh = ct.c2d(G, Ts, method="zoh")
+    checks["spectral_radius_no_delay"] = spectral_radius(discrete_closed_loop(Gzoh, Kd, 0))
+    checks["spectral_radius_one_tick_delay"] = spectral_radius(discrete_closed_loop(Gzoh, Kd, 1))
+    checks["controller_spectral_radius"] = spectral_radius(np.asarray(Kd.A))
+    return HinfDesign(p, spec, G, W, Gs, Kinf, K, Kd, gmin, gamma, w_I, kg, d12, checks)
+
+
+def _git_rev() -> str | None:
+    try:
+        res = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return res.stdout.strip() if res.returncode == 0 else None
+
+
+def coefficients_document(dz: HinfDesign, params_path: Path, L_aw: np.ndarray) -> dict:
+    """The JSON document of schema brdct-hinf/1 the firmware loads."""
+    Kd = dz.Kd
+    sha = hashlib.sha256(params_path.read_bytes()).hexdigest()
+    c = dz.checks
+    return {
+        "schema": SCHEMA,
+        "generated_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "generator": {"tool": "tools/hinf.py", "git_rev": _git_rev()},
+        "source": {"params_file": str(params_path), "sha256": sha},
+        "Ts_s": dz.Kd.dt,
+        "gamma_min": dz.gamma_min,
+        "gamma": dz.gamma,
+        "crossover_hz": {
+            "desired": dz.spec.crossover_hz,
+            "shaped_plant": {k: v[0] for k, v in c["shaped_crossover_hz"].items()},
+            "loop": {k: v[0] for k, v in c["loop_crossover_hz"].items()},
+        },
+        "checks": {
+            "spectral_radius_no_delay": c["spectral_radius_no_delay"],
+            "spectral_radius_one_tick_delay": c["spectral_radius_one_tick_delay"],
+            "sensitivity_peak": c["sensitivity_peak"],
+            "margins": c["margins"],
+        },
+        "discretisation": "tustin, prewarp at the desired crossover",
+        "convention": (
+            "input e = [slip_ref - slip, T_d_ref - T_d] (rad/s, Nm); output Delta u = "
+            "[Delta T_ps, Delta T_c2] (Nm) added to the feed-forward (T_ps_ff, T_c2_ff); "
+            "x[k+1] = A x[k] + B e[k] + L_aw (u_sat[k] - u[k]), Delta u[k] = C x[k] + D e[k]. "
+            "The controller contains integrators: the runtime must apply anti-windup."
+        ),
+        "inputs": [
+            {"name": "slip_error", "unit": "rad/s"},
+            {"name": "drive_torque_error", "unit": "Nm"},
+        ],
+        "outputs": [
+            {"name": "delta_T_ps", "unit": "Nm"},
+            {"name": "delta_T_c2", "unit": "Nm"},
+        ],
+        "output_limits_Nm": {
+            "T_ps": list(OUTPUT_LIMITS_NM["T_ps"]),
+            "T_c2": list(OUTPUT_LIMITS_NM["T_c2"]),
+        },
+        "A": np.asarray(Kd.A).tolist(),
+        "B": np.asarray(Kd.B).tolist(),
+        "C": np.asarray(Kd.C).tolist(),
+        "D": np.asarray(Kd.D).tolist(),
+        "L_aw": np.asarray(L_aw).tolist(),
+    }
+
+
+def write_plots(dz: HinfDesign, out_dir: Path) -> list[Path]:
+    """Fig 13 (desired loop) and Fig 14 (G, G_d, G_s, K G and closed loop) singular values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    w = freq_grid()
+    f = w / (2 * np.pi)
+    gd = np.abs(np.asarray(desired_loop(dz.spec)(1j * w)).ravel())
+    paths = []
+    fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=90)
+    ax.loglog(f, gd, "k", label="G_d")
+    ax.axhline(1.0, color="0.6", lw=0.8)
+    ax.axvline(dz.spec.crossover_hz, color="0.6", lw=0.8, ls="--")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("|G_d|")
+    ax.set_title("Desired loop (Fig 13): crossover %.1f Hz" % dz.spec.crossover_hz)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    p1 = out_dir / "hinf_desired_loop.png"
+    fig.savefig(p1)
+    plt.close(fig)
+    paths.append(p1)
+
+    cl = ct.feedback(dz.G * dz.K, np.eye(2))
+    fig, ax = plt.subplots(figsize=(6.5, 4.2), dpi=90)
+    for sys_, style, name in (
+        (dz.G, "C0", "G (plant, eq 27)"),
+        (dz.Gs, "C1", "G_s = G W (shaped)"),
+        (dz.G * dz.K, "C2", "G K (loop)"),
+        (cl, "C3", "closed loop"),
+    ):
+        sv = singular_values(sys_, w)
+        ax.loglog(f, sv[:, 0], style, label=name)
+        ax.loglog(f, sv[:, -1], style, ls="--")
+    ax.loglog(f, gd, "k:", lw=2, label="G_d (desired)")
+    ax.axhline(1.0, color="0.6", lw=0.8)
+    ax.set_ylim(1e-4, 1e5)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("singular values (solid max, dashed min)")
+    ax.set_title("Fig 14: gamma = %.2f (gamma_min %.2f)" % (dz.gamma, dz.gamma_min))
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    p2 = out_dir / "hinf_singular_values.png"
+    fig.savefig(p2)
+    plt.close(fig)
+    paths.append(p2)
+    return paths
+
+
+def _report(dz: HinfDesign) -> str:
+    c = dz.checks
+    lines = [
+        f"J_c2eq = {dz.params.J_c2eq:.4f} kg m^2, J_v = {dz.params.J_v:.1f} kg m^2",
+        f"shuffle mode: {shuffle_mode(dz.G.A)[0] / (2 * np.pi):.2f} Hz, zeta {shuffle_mode(dz.G.A)[1]:.3f}",
+        f"weights: d12 = {dz.d12:.4f}, k1 = {dz.k_gain[0]:.4f}, k2 = {dz.k_gain[1]:.4f}, w_I = {dz.w_I:.3f} rad/s",
+        f"gamma_min = {dz.gamma_min:.4f}, gamma = {dz.gamma:.4f} (limit {GAMMA_MAX})",
+        "shaped-plant crossover [Hz]: "
+        + ", ".join(f"{k} {v}" for k, v in ((k, [round(x, 2) for x in v]) for k, v in c["shaped_crossover_hz"].items())),
+        "loop G K crossover [Hz]:     "
+        + ", ".join(f"{k} {v}" for k, v in ((k, [round(x, 2) for x in v]) for k, v in c["loop_crossover_hz"].items())),
+    ]
+    for name, m in c["margins"].items():
+        lines.append(
+            f"loop-at-a-time at {name}: GM {m['gain_margin_db']:.1f} dB, PM {m['phase_margin_deg']:.1f} deg "
+            f"at {m['gain_crossover_hz']:.2f} Hz"
+        )
+    lines += [
+        f"peak |S| = {c['sensitivity_peak']:.3f}, peak |T| = {c['complementary_sensitivity_peak']:.3f}",
+        f"closed-loop min damping = {c['closed_loop_min_damping']:.3f}",
+        f"controller order {dz.Kd.nstates}, discrete controller spectral radius {c['controller_spectral_radius']:.6f}",
+        f"discrete closed loop spectral radius: no delay {c['spectral_radius_no_delay']:.6f}, "
+        f"one tick delay {c['spectral_radius_one_tick_delay']:.6f}",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    """CLI: synthesise, check, write the coefficient JSON and the plots (``brdct hinf``)."""
+    ap = argparse.ArgumentParser(prog="brdct hinf", description=__doc__.splitlines()[0])
+    ap.add_argument("--params", default=DEFAULT_PARAMS, help="bench parameter TOML (reads [drivetrain])")
+    ap.add_argument("--out", default=DEFAULT_OUT, help="coefficient JSON to write")
+    ap.add_argument("--plots", default=DEFAULT_PLOTS, help="directory for the PNG figures ('' = none)")
+    args = ap.parse_args(argv)
+    params_path = Path(args.params)
+    try:
+        p = load_drivetrain_params(params_path)
+    except (OSError, ValueError) as exc:
+        print(f"brdct hinf: {exc}", file=sys.stderr)
+        return 2
+    dz = design(p)
+    print(_report(dz))
+    ok = True
+    if dz.gamma > GAMMA_MAX:
+        print(f"FAIL: gamma {dz.gamma:.3f} > {GAMMA_MAX}", file=sys.stderr)
+        ok = False
+    for key in ("spectral_radius_no_delay", "spectral_radius_one_tick_delay"):
+        if not dz.checks[key] < 1.0:
+            print(f"FAIL: {key} = {dz.checks[key]:.6f} >= 1", file=sys.stderr)
+            ok = False
+    L_aw = anti_windup_gain(dz.Kd, dz.spec.anti_windup_weight)
+    rho_aw = spectral_radius(np.asarray(dz.Kd.A) - L_aw @ np.asarray(dz.Kd.C))
+    print(f"anti-windup: spectral radius of A - L_aw C = {rho_aw:.6f}")
+    if not ok:
+        return 1
+    doc = coefficients_document(dz, params_path, L_aw)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"wrote {out}")
+    if args.plots:
+        for path in write_plots(dz, Path(args.plots)):
+            print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
