@@ -62,7 +62,7 @@ class RealtimeReport:
 
     def lines(self) -> list:
         """Human-readable report, one line per step."""
-        return [f"{s.name}: {'ok' if s.ok else 'not applied'} ({s.detail})" for s in self.steps]
+        return [f"[{'ok' if s.ok else 'not applied'}] {s.detail}" for s in self.steps]
 
     def __str__(self) -> str:
         return "\n".join(self.lines())

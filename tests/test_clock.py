@@ -225,7 +225,7 @@ def test_configure_realtime_reports_each_step_and_flags_match_rtflags():
     assert gc_step.ok
     assert report.flags == RT_FLAG_GC
     lines = report.lines()
-    assert len(lines) == 3 and lines[0].startswith("SCHED_FIFO: not applied")
+    assert len(lines) == 3 and lines[0].startswith("[not applied] SCHED_FIFO: ")
     assert os.sched_getscheduler(0) == policy
 
 
