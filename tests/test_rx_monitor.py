@@ -1,0 +1,334 @@
+"""Receive supervision (RxMonitor): frame classification against a reference model,
+timeouts/validity, and allocation-free processing."""
+
+from __future__ import annotations
+
+import gc
+import math
+import sys
+from collections import Counter
+
+import can
+import pytest
+from crccheck.crc import Crc8SaeJ1850
+from hypothesis import given, settings, strategies as st
+
+from brdct_common.codec import Codebook
+from brdct_common.dbc import load_database, message_timing
+from brdct_common.rx_monitor import COUNTER_NAMES, RxMonitor
+
+DB = load_database()
+RX_NAMES = ["LOCKSTEP_PLANT_TICK", "BENCH_SENSORS", "BENCH_DRIVER_REQUEST",
+            "BENCH_SCENARIO_CTRL", "BENCH_STATUS"]
+DISCARDS = ("unknown_id", "bad_length", "crc_error", "out_of_range", "repeated", "out_of_order")
+
+
+def _frame(frame_id, data, extended=False):
+    return can.Message(arbitration_id=frame_id, data=bytes(data), is_fd=True,
+                       is_extended_id=extended, dlc=len(data))
+
+
+class ReferenceModel:
+    """Straightforward restatement of the supervision rules (docs/can_contract.md), using
+    crccheck for the CRC and cantools for raw decoding: independent of codec/RxMonitor code."""
+
+    def __init__(self, db, node):
+        self.msgs = {m.frame_id: m for m in db.messages
+                     if any(node in s.receivers for s in m.signals)}
+        self.timing = {i: message_timing(m) for i, m in self.msgs.items()}
+        self.valid = {i: False for i in self.msgs}
+        self.last_rx = {i: -math.inf for i in self.msgs}
+        self.counter = {i: None for i in self.msgs}
+        self.per = {i: Counter() for i in self.msgs}
+        self.total = Counter()
+
+    def _count(self, frame_id, what, n=1):
+        self.total[what] += n
+        if frame_id is not None:
+            self.per[frame_id][what] += n
+
+    def _expire(self, i, now):
+        if self.valid[i] and now - self.last_rx[i] > self.timing[i].timeout_s:
+            self.valid[i] = False
+            self.counter[i] = None
+            self._count(i, "stale")
+
+    def process(self, frame_id, data, extended, now):
+        """Return 'accepted' or the name of the discard counter, updating the model."""
+        if extended or frame_id not in self.msgs:
+            self._count(None, "unknown_id")
+            return "unknown_id"
+        self._expire(frame_id, now)
+        m, t = self.msgs[frame_id], self.timing[frame_id]
+        if len(data) != m.length:
+            verdict = "bad_length"
+        elif t.e2e and Crc8SaeJ1850.calc(bytes([frame_id & 0xFF, frame_id >> 8]) + data[1:]) != data[0]:
+            verdict = "crc_error"
+        else:
+            raw = m.decode(bytes(data), decode_choices=False, scaling=False)
+            verdict = None
+            for s in m.signals:
+                phys = raw[s.name] * s.scale + s.offset
+                if phys < s.minimum - 1e-6 * s.scale or phys > s.maximum + 1e-6 * s.scale:
+                    verdict = "out_of_range"
+                    break
+            if verdict is None and t.e2e:
+                c = raw["Counter"]
+                last = self.counter[frame_id]
+                if last is not None:
+                    ahead = (c - last) % 15
+                    if ahead == 0:
+                        verdict = "repeated"
+                    elif ahead > 7:  # 1..7 steps behind
+                        verdict = "out_of_order"
+                    elif ahead > 1:
+                        self._count(frame_id, "lost", ahead - 1)
+                if verdict is None:
+                    self.counter[frame_id] = c
+        if verdict is not None:
+            self._count(frame_id, verdict)
+            return verdict
+        self.valid[frame_id] = True
+        self.last_rx[frame_id] = now
+        self._count(frame_id, "accepted")
+        return "accepted"
+
+    def check_timeouts(self, now):
+        for i in self.msgs:
+            self._expire(i, now)
+        return sum(1 for v in self.valid.values() if not v)
+
+
+KNOWN_IDS = [m.frame_id for m in DB.messages]
+OTHER_IDS = [0x000, 0x001, 0x111, 0x7FF]
+
+event = st.one_of(
+    st.tuples(st.just("good"), st.sampled_from(RX_NAMES), st.floats(0, 1e-3)),
+    st.tuples(st.just("dup"), st.sampled_from(RX_NAMES)),
+    st.tuples(st.just("old"), st.sampled_from(RX_NAMES), st.integers(1, 20)),
+    st.tuples(st.just("skip"), st.sampled_from(RX_NAMES), st.integers(1, 16)),
+    st.tuples(st.just("badcrc"), st.sampled_from(RX_NAMES), st.integers(1, 255)),
+    st.tuples(st.just("random"), st.sampled_from(KNOWN_IDS + OTHER_IDS),
+              st.one_of(st.sampled_from(sorted({m.length for m in DB.messages})),
+                        st.integers(0, 64)).flatmap(lambda n: st.binary(min_size=n, max_size=n)),
+              st.booleans(), st.booleans()),
+    st.tuples(st.just("poke"), st.sampled_from(RX_NAMES), st.integers(1, 47), st.integers(0, 255)),
+    st.tuples(st.just("poke"), st.sampled_from(RX_NAMES), st.just(1), st.just(0x0F)),  # counter 15
+    st.tuples(st.just("poke"), st.sampled_from(RX_NAMES), st.sampled_from([5, 21, 37]),
+              st.just(0x7F)),  # high byte of a 16-bit signal -> beyond its DBC range
+    st.tuples(st.just("burst"), st.sampled_from(RX_NAMES), st.integers(2, 6)),
+    st.tuples(st.just("gap"), st.floats(0, 0.05)),
+    st.tuples(st.just("check"), st.floats(0, 2e-3)),
+)
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.lists(event, min_size=5, max_size=100))
+def test_random_traffic_matches_reference_model(events):
+    """Random ids (incl. unknown and extended), lengths 0..64, random payloads, bursts,
+    duplicates, replays, skipped counters, wrong CRCs and time gaps: every frame lands in
+    exactly the counter the reference model predicts, 'lost' and 'stale' agree, validity
+    flags agree after every step, and accepted frames publish cantools' decoded values."""
+    sender = Codebook(DB, "BENCH")
+    monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
+    model = ReferenceModel(DB, "TCU")
+    history = {name: [] for name in RX_NAMES}
+    now = 0.0
+    frames = 0
+
+    def data_id(name):
+        return sender[name].frame_id
+
+    def fresh(name):
+        data = bytes(sender[name].encode().data)
+        history[name].append(data)
+        return data
+
+    def feed(frame_id, data, extended=False):
+        nonlocal frames
+        frames += 1
+        msg = _frame(frame_id, data, extended)
+        got = monitor.process(msg, now)
+        verdict = model.process(frame_id, bytes(data), extended, now)
+        assert (got is not None) == (verdict == "accepted"), verdict
+        if got is not None:
+            expected = DB.get_message_by_frame_id(frame_id).decode(bytes(data), decode_choices=False)
+            assert got.values == pytest.approx([expected[s] for s in got.signal_names], abs=1e-9)
+
+    for ev in events:
+        kind = ev[0]
+        if kind == "good":
+            now += ev[2]
+            feed(sender[ev[1]].frame_id, fresh(ev[1]))
+        elif kind == "dup" and history[ev[1]]:
+            feed(sender[ev[1]].frame_id, history[ev[1]][-1])
+        elif kind == "old" and len(history[ev[1]]) > ev[2]:
+            feed(sender[ev[1]].frame_id, history[ev[1]][-1 - ev[2]])
+        elif kind == "skip":
+            for _ in range(ev[2]):
+                fresh(ev[1])
+        elif kind == "badcrc":
+            data = bytearray(fresh(ev[1]))
+            data[0] ^= ev[2]
+            feed(sender[ev[1]].frame_id, data)
+        elif kind == "random":
+            _, frame_id, payload, fix_crc, extended = ev
+            data = bytearray(payload)
+            if fix_crc and data:
+                data[0] = Crc8SaeJ1850.calc(bytes([frame_id & 0xFF, frame_id >> 8]) + data[1:])
+            feed(frame_id, data, extended and frame_id in KNOWN_IDS)
+        elif kind == "poke":
+            # a fresh frame with one byte overwritten and a valid CRC: out-of-range signals,
+            # counter 15 or counter jumps
+            data = bytearray(fresh(ev[1]))
+            if ev[2] < len(data):
+                data[ev[2]] = ev[3]
+            data[0] = Crc8SaeJ1850.calc(bytes([data_id(ev[1]) & 0xFF, data_id(ev[1]) >> 8]) + data[1:])
+            feed(sender[ev[1]].frame_id, data)
+        elif kind == "burst":
+            for _ in range(ev[2]):
+                feed(sender[ev[1]].frame_id, fresh(ev[1]))
+        elif kind == "gap":
+            now += ev[1]
+        elif kind == "check":
+            now += ev[1]
+            assert monitor.check_timeouts(now) == model.check_timeouts(now)
+        for state in monitor.states:
+            assert state.valid == model.valid[state.codec.frame_id], state.name
+
+    for state in monitor.states:
+        per = model.per[state.codec.frame_id]
+        for name in COUNTER_NAMES + ("accepted",):
+            assert getattr(state, name) == per[name], (state.name, name)
+    for name in COUNTER_NAMES + ("accepted", "unknown_id"):
+        assert getattr(monitor, name) == model.total[name], name
+    assert monitor.accepted + sum(getattr(monitor, n) for n in DISCARDS) == frames
+
+
+def _sensor_sequence():
+    sender = Codebook(DB, "BENCH")["BENCH_SENSORS"]
+    return sender, [bytes(sender.encode().data) for _ in range(30)]
+
+
+def test_validity_timeout_and_recovery():
+    """BENCH_SENSORS is invalid before its first frame, valid while frames arrive every
+    0.5 ms, invalid (one stale event) once more than 1.5 ms pass, and valid again after a
+    fresh frame, which re-synchronises the counter without counting lost frames."""
+    sender, frames = _sensor_sequence()
+    monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
+    i = monitor.index("BENCH_SENSORS")
+    sensors_only = [i]
+    state = monitor.states[i]
+    assert not state.valid and not monitor.all_valid(sensors_only)
+    assert monitor.check_timeouts(0.0) == len(monitor.states)
+    for k in range(5):
+        assert monitor.process(_frame(sender.frame_id, frames[k]), k * 5e-4) is not None
+    assert monitor.all_valid(sensors_only)
+    assert monitor.check_timeouts(4 * 5e-4 + 1.5e-3) == len(monitor.states) - 1  # exactly 1.5 ms
+    assert state.valid and state.stale == 0
+    assert monitor.check_timeouts(4 * 5e-4 + 1.6e-3) == len(monitor.states)
+    assert not state.valid and state.stale == 1 and monitor.stale == 1
+    monitor.check_timeouts(0.1)
+    assert state.stale == 1  # one event per timeout, not per check
+    assert monitor.process(_frame(sender.frame_id, frames[20]), 0.1) is not None
+    assert state.valid and state.lost == 0 and monitor.all_valid(sensors_only)
+
+
+def test_counter_gap_repeat_and_out_of_order():
+    """Counter 0,1,4 adds 2 lost (frame accepted); repeating 4 is discarded as repeated;
+    counter 2 (2 behind) is discarded as out_of_order; 5 is accepted again."""
+    sender, frames = _sensor_sequence()
+    monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
+    state = monitor.state("BENCH_SENSORS")
+    accepted = [monitor.process(_frame(sender.frame_id, frames[k]), 1e-4 * n) is not None
+                for n, k in enumerate([0, 1, 4, 4, 2, 5])]
+    assert accepted == [True, True, True, False, False, True]
+    assert (state.lost, state.repeated, state.out_of_order, state.accepted) == (2, 1, 1, 4)
+    assert monitor.process(_frame(0x100, bytes(16)), 1e-3) is None  # TCU's own frame id
+    assert monitor.unknown_id == 1 and state.accepted == 4
+
+
+def test_counter_window_boundaries():
+    """A jump of 7 counter steps is accepted with 6 lost frames; a jump of 8 (= 7 behind,
+    mod 15) is discarded as out_of_order; wrap-around 14 -> 0 is a normal step."""
+    sender, frames = _sensor_sequence()  # counters 0..14, 0..14
+    monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
+    state = monitor.state("BENCH_SENSORS")
+    ok = [monitor.process(_frame(sender.frame_id, frames[k]), 1e-4 * n) is not None
+          for n, k in enumerate([0, 7, 15, 14, 15, 16])]
+    # 0 -> 7: +7 accepted (6 lost); 7 -> 15 (counter 0): +8 = 7 behind -> out_of_order;
+    # 7 -> 14: +7 accepted (6 lost); 14 -> 0: wrap, +1; 0 -> 1: +1
+    assert ok == [True, True, False, True, True, True]
+    assert (state.lost, state.out_of_order, state.accepted) == (12, 1, 5)
+
+
+def test_process_allocation_free():
+    """10,000+ frames (good sensor/tick/driver frames, duplicates, CRC errors, unknown ids,
+    bad lengths) through process(), check_timeouts() and all_valid() leave no allocated
+    blocks behind and trigger no garbage collection; the counters match the mix."""
+    bench = Codebook(DB, "BENCH")
+    monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
+    cycle = []
+    for k in range(15):  # one full counter period, so the sequence repeats seamlessly
+        sensors = bench["BENCH_SENSORS"].encode()
+        cycle.append(_frame(sensors.arbitration_id, sensors.data))
+        driver = bench["BENCH_DRIVER_REQUEST"].encode()
+        cycle.append(_frame(driver.arbitration_id, driver.data))
+        tick = bench["LOCKSTEP_PLANT_TICK"]
+        tick.values[0] = float(k)
+        cycle.append(_frame(0x10, tick.encode().data))
+        if k == 3:
+            cycle.append(_frame(sensors.arbitration_id, sensors.data))  # duplicate
+        if k == 7:
+            bad = bytearray(sensors.data)
+            bad[0] ^= 1
+            cycle.append(_frame(sensors.arbitration_id, bad))
+            cycle.append(_frame(0x7FF, bytes(8)))
+            cycle.append(_frame(driver.arbitration_id, bytes(12)))
+    indices = [monitor.index("BENCH_SENSORS"), monitor.index("LOCKSTEP_PLANT_TICK")]
+    n_cycle = len(cycle)
+    step = [0, 0.0]
+    process = monitor.process
+
+    def one_frame():
+        k = step[0]
+        msg = cycle[k]
+        k += 1
+        if k == n_cycle:
+            k = 0
+        step[0] = k
+        now = step[1] + 1e-4
+        step[1] = now
+        process(msg, now)
+        monitor.check_timeouts(now)
+        monitor.all_valid(indices)
+
+    collections = []
+
+    def on_gc(phase, info):
+        collections.append(phase)
+
+    gc.collect()
+    # Warm-up of 260 cycles: every counter passes 256 first, so that the measurement does not
+    # see the one-off allocation of an int leaving CPython's small-int cache (one block per
+    # counter, bounded, not a per-frame allocation).
+    for _ in range(n_cycle * 260):
+        one_frame()
+    gc.callbacks.append(on_gc)
+    try:
+        loop = range(n_cycle * 250)
+        before = sys.getallocatedblocks()
+        for _ in loop:
+            one_frame()
+        after = sys.getallocatedblocks()
+    finally:
+        gc.callbacks.remove(on_gc)
+    assert n_cycle * 250 >= 10_000
+    assert after - before <= 2, f"{after - before} blocks leaked"
+    assert collections == []
+    cycles = 510
+    assert monitor.repeated == cycles and monitor.crc_error == cycles
+    assert monitor.unknown_id == cycles and monitor.bad_length == cycles
+    assert monitor.lost == 0 and monitor.out_of_order == 0 and monitor.stale == 0
+    assert monitor.accepted == cycles * 45
+    assert monitor.all_valid(indices)
