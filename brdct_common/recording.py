@@ -20,6 +20,7 @@ container) and :func:`read_can_log` tolerates its truncated last line.
 
 from __future__ import annotations
 
+import array
 import io
 import os
 from dataclasses import dataclass, field
@@ -157,7 +158,8 @@ class SignalRecorder:
         self.width = len(names)
         self.chunk_rows = int(chunk_rows)
         self.row = [0.0] * self.width
-        self._chunk = [0.0] * (self.width * self.chunk_rows)
+        # C doubles, so a stored row keeps no Python float objects alive (allocation-free).
+        self._chunk = array.array("d", bytes(8 * self.width * self.chunk_rows))
         self._fill = 0  # rows in the chunk
         self.rows_written = 0
         self._file = open(self.path, "w", encoding="ascii", newline="\n")
@@ -166,10 +168,14 @@ class SignalRecorder:
         self._closed = False
 
     def append(self, row: Sequence[float]) -> None:
-        """Copy one row (``time_s`` first, then the columns) into the chunk."""
-        width = self.width
-        start = self._fill * width
-        self._chunk[start:start + width] = row
+        """Copy one row (``time_s`` first, then the columns; exactly ``width`` floats) into the chunk."""
+        if len(row) != self.width:
+            raise ValueError(f"SignalRecorder.append: row has {len(row)} values, expected {self.width} ({', '.join(self.columns)})")
+        chunk = self._chunk
+        k = self._fill * self.width
+        for value in row:
+            chunk[k] = value
+            k += 1
         self._fill += 1
         if self._fill == self.chunk_rows:
             self._write_chunk()
@@ -178,7 +184,7 @@ class SignalRecorder:
         n = self._fill
         if n == 0:
             return
-        block = np.asarray(self._chunk[: n * self.width], dtype=float).reshape(n, self.width)
+        block = np.frombuffer(self._chunk, dtype=np.float64, count=n * self.width).reshape(n, self.width)
         np.savetxt(self._file, block, fmt="%.17g", delimiter=",")
         self._fill = 0
         self.rows_written += n
@@ -210,24 +216,26 @@ class SignalRecorder:
 def read_signals(path: str | os.PathLike) -> dict:
     """Read a :class:`SignalRecorder` CSV into ``{column: numpy array}``.
 
-    A last line with the wrong number of fields (process killed mid-write) is ignored.
+    A last line without its newline (process killed mid-write) is ignored; any other line
+    with the wrong number of fields is an error naming the line.
     """
     with open(path, encoding="ascii") as f:
-        header = f.readline().rstrip("\n")
-        if not header:
-            raise ValueError(f"read_signals: {path}: empty file, no header")
-        names = header.split(",")
-        lines = f.read().split("\n")
+        header = f.readline()
+        text = f.read()
+    if not header.endswith("\n"):
+        raise ValueError(f"read_signals: {path}: no complete header line")
+    names = header.rstrip("\n").split(",")
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]  # drop the truncated last line
     rows = []
-    for number, line in enumerate(lines, start=2):
-        if not line:
-            continue
+    for number, line in enumerate(text.split("\n")[:-1], start=2):
         fields = line.split(",")
         if len(fields) != len(names):
-            if number == len(lines) + 1:  # truncated last line
-                continue
             raise ValueError(f"read_signals: {path}: line {number} has {len(fields)} fields, header has {len(names)}")
-        rows.append([float(x) for x in fields])
+        try:
+            rows.append([float(x) for x in fields])
+        except ValueError as exc:
+            raise ValueError(f"read_signals: {path}: line {number}: {exc}") from None
     data = np.array(rows, dtype=float).reshape(-1, len(names))
     return {name: data[:, i].copy() for i, name in enumerate(names)}
 
