@@ -137,7 +137,8 @@ class SignalRecorder:
     and written when the chunk is full, on :meth:`flush` and on :meth:`close`.
 
     :param path: CSV file path (overwritten).
-    :param columns: column names after ``time_s`` (unique, no commas).
+    :param columns: column names after ``time_s`` (unique, no commas); a leading ``"time_s"``
+        in ``columns`` is accepted and not duplicated.
     :param chunk_rows: rows per chunk (default 2000 = 1 s at 0.5 ms).
     """
 
@@ -145,7 +146,8 @@ class SignalRecorder:
         columns = tuple(str(c) for c in columns)
         if not columns:
             raise ValueError("SignalRecorder: columns must not be empty")
-        names = ("time_s",) + columns
+        # Accept the column list with or without the leading "time_s".
+        names = columns if columns[0] == "time_s" else ("time_s",) + columns
         if len(set(names)) != len(names):
             raise ValueError(f"SignalRecorder: duplicate column names in {names!r}")
         for name in names:

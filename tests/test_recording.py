@@ -132,6 +132,20 @@ def test_signal_recorder_round_trip_exact_values(tmp_path):
     np.testing.assert_array_equal(np.column_stack([back[c] for c in back]), expected)
 
 
+def test_signal_recorder_column_contract(tmp_path):
+    """columns with or without a leading time_s give the same header; a wrong row length or a
+    duplicate name is an error naming the problem."""
+    a = SignalRecorder(tmp_path / "a.csv", ("time_s", "x", "y"))
+    b = SignalRecorder(tmp_path / "b.csv", ("x", "y"))
+    assert a.columns == b.columns == ("time_s", "x", "y")
+    with pytest.raises(ValueError, match="row has 2 values, expected 3"):
+        a.append([0.0, 1.0])
+    a.close()
+    b.close()
+    with pytest.raises(ValueError, match="duplicate"):
+        SignalRecorder(tmp_path / "c.csv", ("x", "x"))
+
+
 def test_signal_recorder_append_is_allocation_free(tmp_path):
     """append() copies into the preallocated chunk: no lasting allocations, no GC, over 10000
     rows within one chunk."""
