@@ -4,7 +4,11 @@ cantools' ``Message.encode/decode`` create dicts and bit-level intermediates per
 0.5 ms firmware/plant ticks need per-frame code that only touches plain floats/ints and
 preallocated objects.  :class:`MessageCodec` is compiled once from a cantools ``Message``:
 each signal becomes an entry in preallocated parallel lists (kind, byte offset, struct or
-mask/shift, scale, offset, raw limits), and encode/decode loop over them.
+mask/shift, scale, offset, raw limits).  The class methods ``encode``/``validate`` loop over
+them (the readable reference); at build, a specialised version of both with every constant
+inlined is generated (``codec.source``) and bound on the instance, shadowing the class
+methods.  Generating code at start-up is the technique of ``collections.namedtuple`` and
+``dataclasses``; tests check the generated and generic versions agree bit for bit.
 
 Layout rule (checked at build by :func:`brdct_common.dbc.signal_layout_error`): little-endian
 integer signals, each either byte-aligned with 8, 16 or 32 bits (precompiled
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import math
 import struct
+import types
 
 import can
 
@@ -170,6 +175,18 @@ class MessageCodec:
         self._counter_index = self._index.get("Counter", -1)
         if self.e2e and (self._crc_index < 0 or self._counter_index < 0):
             raise CodecLayoutError(f"message {self.name}: E2E message without Crc/Counter signal")
+        # Specialised per-frame functions (constants inlined, loop unrolled); they shadow the
+        # generic class methods encode/validate, which remain the readable reference.
+        self.source = _generate_source(self)
+        namespace = {"e2e_crc": e2e_crc, "next_counter": next_counter,
+                     "_msg": self.message}
+        for i, st in enumerate(structs):
+            if st is not None:
+                namespace[f"pack{i}"] = st.pack_into
+                namespace[f"unpack{i}"] = st.unpack_from
+        exec(compile(self.source, f"<codec {self.name}>", "exec"), namespace)
+        self.encode = types.MethodType(namespace["encode"], self)
+        self.validate = types.MethodType(namespace["validate"], self)
 
     def index(self, signal_name: str) -> int:
         """Position of ``signal_name`` in :attr:`values` (start-up only)."""
@@ -183,6 +200,21 @@ class MessageCodec:
         return f"MessageCodec({self.name}, id=0x{self.frame_id:03X}, {self.length} B, e2e={self.e2e})"
 
     # ------------------------------------------------------------------ per-frame, allocation-free
+    def _nonfinite(self, i: int) -> float:
+        """Cold path of encode: signal ``i`` is NaN/inf; count it and return the clamp of 0."""
+        self.nonfinite_count += 1
+        self.last_bad_signal = i
+        v = self._zero_phys[i]
+        self.values[i] = v
+        return v
+
+    def _clamp(self, i: int, limit: float) -> float:
+        """Cold path of encode: signal ``i`` is outside [min, max]; count it, return ``limit``."""
+        self.clamp_count += 1
+        self.last_bad_signal = i
+        self.values[i] = limit
+        return limit
+
     def encode(self) -> can.Message:
         """Write :attr:`values` into :attr:`buffer` and return the reused :attr:`message`.
 
@@ -290,6 +322,83 @@ class MessageCodec:
         if rc == DECODE_OK:
             self.values[:] = self._scratch
         return rc
+
+
+def _generate_source(codec: MessageCodec) -> str:
+    """Python source of ``encode(self)`` and ``validate(self, data, length)`` for ``codec``.
+
+    Same semantics as the generic :meth:`MessageCodec.encode` / :meth:`MessageCodec.validate`
+    (cross-checked by tests/test_codec.py) with every per-signal constant inlined, which
+    removes the list indexing and kind dispatch of the generic loop (about 2x faster).
+    Kept in ``codec.source`` for inspection.
+    """
+    n = codec._n
+    crc_i = codec._crc_index if codec.e2e else -1
+    cnt_i = codec._counter_index if codec.e2e else -1
+    enc = ["def encode(self):", "    values = self.values", "    buf = self.buffer"]
+    if codec.e2e:
+        enc += ["    c = next_counter(self.tx_counter)", "    self.tx_counter = c",
+                f"    values[{cnt_i}] = c + 0.0"]
+    for i in range(n):
+        if i == crc_i:
+            continue
+        mn, mx = codec.minimum[i], codec.maximum[i]
+        off, scale = codec._offs[i], codec._scales[i]
+        enc += [f"    v = values[{i}]",
+                "    if v - v != 0.0:",
+                f"        v = self._nonfinite({i})",
+                f"    elif v < {mn!r}:",
+                f"        v = self._clamp({i}, {mn!r})",
+                f"    elif v > {mx!r}:",
+                f"        v = self._clamp({i}, {mx!r})"]
+        if off == 0.0 and scale == 1.0:
+            enc.append("    raw = round(v)")
+        elif off == 0.0:
+            enc.append(f"    raw = round(v / {scale!r})")
+        else:
+            enc.append(f"    raw = round((v - {off!r}) / {scale!r})")
+        lo, hi = codec._raw_lo[i], codec._raw_hi[i]
+        enc += [f"    if raw < {lo}:", f"        raw = {lo}",
+                f"    elif raw > {hi}:", f"        raw = {hi}"]
+        b = codec._offsets[i]
+        if codec._kinds[i] == _KIND_STRUCT:
+            enc.append(f"    pack{i}(buf, {b}, raw)")
+        else:
+            enc.append(f"    buf[{b}] = (buf[{b}] & {codec._keeps[i]}) | "
+                       f"((raw & {codec._masks[i]}) << {codec._shifts[i]})")
+    if codec.e2e:
+        enc += [f"    crc = e2e_crc({codec.frame_id}, buf, {codec.length})", "    buf[0] = crc",
+                f"    values[{crc_i}] = crc + 0.0"]
+    enc.append("    return _msg")
+
+    val = ["def validate(self, data, length):",
+           f"    if length != {codec.length} or len(data) < {codec.length}:",
+           f"        return {DECODE_BAD_LENGTH}"]
+    if codec.e2e:
+        val += [f"    if e2e_crc({codec.frame_id}, data, {codec.length}) != data[0]:",
+                f"        return {DECODE_CRC_ERROR}"]
+    val.append("    out = self._scratch")
+    for i in range(n):
+        b = codec._offsets[i]
+        if codec._kinds[i] == _KIND_STRUCT:
+            val.append(f"    raw = unpack{i}(data, {b})[0]")
+        else:
+            val.append(f"    raw = (data[{b}] >> {codec._shifts[i]}) & {codec._masks[i]}")
+            if codec._signed[i]:
+                half = codec._halfs[i]
+                val += [f"    if raw >= {half}:", f"        raw -= {2 * half}"]
+        lo, hi = codec._raw_lo[i], codec._raw_hi[i]
+        val += [f"    if raw < {lo} or raw > {hi}:", f"        self.last_bad_signal = {i}",
+                f"        return {DECODE_OUT_OF_RANGE}"]
+        off, scale = codec._offs[i], codec._scales[i]
+        if off == 0.0:
+            val.append(f"    out[{i}] = raw * {scale!r}")
+        else:
+            val.append(f"    out[{i}] = raw * {scale!r} + {off!r}")
+    if codec.e2e:
+        val.append("    self.counter = data[1] & 15")
+    val.append(f"    return {DECODE_OK}")
+    return "\n".join(enc) + "\n\n\n" + "\n".join(val) + "\n"
 
 
 class Codebook:

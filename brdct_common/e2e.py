@@ -67,10 +67,18 @@ def e2e_crc(data_id: int, buf, length: int) -> int:
     table = _TABLE
     crc = table[CRC8_INIT ^ (data_id & 0xFF)]
     crc = table[crc ^ ((data_id >> 8) & 0xFF)]
-    i = 1
-    while i < length:
-        crc = table[crc ^ buf[i]]
-        i += 1
+    if length == len(buf) and length > 0:
+        # Whole buffer (the normal case): a for loop over the buffer's iterator is ~30 %
+        # faster than indexing; the iterator is the only (transient) object created.
+        it = iter(buf)
+        next(it)
+        for b in it:
+            crc = table[crc ^ b]
+    else:
+        i = 1
+        while i < length:
+            crc = table[crc ^ buf[i]]
+            i += 1
     return crc ^ CRC8_XOR_OUT
 
 

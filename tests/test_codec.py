@@ -81,6 +81,31 @@ def test_decode_matches_cantools_encode(name, data):
         assert codec.counter == values["Counter"]
 
 
+@settings(max_examples=80, deadline=None)
+@given(st.sampled_from(MESSAGES), st.data())
+def test_generated_code_matches_generic_reference(name, data):
+    """The per-message generated encode/validate (codec.source) behave exactly like the
+    generic loop methods of the class on arbitrary values (incl. out-of-range, NaN, inf)
+    and on arbitrary payloads with a valid CRC."""
+    message = DB.get_message_by_name(name)
+    fast, ref = MessageCodec(message), MessageCodec(message)
+    values = data.draw(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                                min_size=len(fast.values), max_size=len(fast.values)))
+    fast.values[:] = values
+    ref.values[:] = values
+    fast.encode()
+    MessageCodec.encode(ref)
+    assert fast.buffer == ref.buffer and fast.values == ref.values
+    assert (fast.clamp_count, fast.nonfinite_count, fast.last_bad_signal, fast.tx_counter) == \
+        (ref.clamp_count, ref.nonfinite_count, ref.last_bad_signal, ref.tx_counter)
+    frame = bytearray(data.draw(st.binary(min_size=message.length, max_size=message.length)))
+    if fast.e2e:
+        frame[0] = e2e_crc(message.frame_id, frame, len(frame))
+    assert fast.validate(frame, len(frame)) == MessageCodec.validate(ref, frame, len(frame))
+    assert fast._scratch == ref._scratch and fast.last_bad_signal == ref.last_bad_signal
+    assert fast.counter == ref.counter
+
+
 def test_clamping_and_nonfinite_values():
     """Out-of-range commands are clamped to the DBC limits and counted; NaN/inf are sent as
     the clamp of 0 and counted separately; last_bad_signal names the offending signal."""

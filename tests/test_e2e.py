@@ -39,6 +39,7 @@ def test_e2e_crc_is_crc_over_id_bytes_and_payload(data_id, frame):
     """e2e_crc = J1850 over (id low, id high, bytes 1..n-1); byte 0 does not enter."""
     expected = Crc8SaeJ1850.calc(bytes([data_id & 0xFF, data_id >> 8]) + frame[1:])
     assert e2e_crc(data_id, frame, len(frame)) == expected
+    assert e2e_crc(data_id, frame + b"\x01\x02", len(frame)) == expected  # prefix of a longer buffer
     assert e2e_crc(data_id, bytes([frame[0] ^ 0x5A]) + frame[1:], len(frame)) == expected
 
 
