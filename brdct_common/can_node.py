@@ -1,0 +1,160 @@
+"""One CAN node's I/O: codebook, receive supervision, lockstep handshake frames, recording.
+
+Both processes (plant = BENCH, firmware = TCU) use this so that the frame handling is the same
+code in real time and lockstep and on every bus kind. Lockstep frames are simulation
+infrastructure: they are routed to the loop's clock, not to receive supervision, and fault
+injection never touches them.
+"""
+from __future__ import annotations
+
+import time
+
+import can
+
+from .codec import Codebook, MessageCodec
+from .dbc import load_database
+from .rx_monitor import RxMonitor
+
+LOCKSTEP_PLANT_TICK = "LOCKSTEP_PLANT_TICK"
+LOCKSTEP_TCU_DONE = "LOCKSTEP_TCU_DONE"
+
+
+class LockstepTimeout(RuntimeError):
+    """The peer did not send its lockstep frame in time (it died, or the bus is down)."""
+
+
+class CanNode:
+    """Frames in and out for one node. ``bus`` is any python-can bus.
+
+    tx_filter: optional object with ``on_tx(msg) -> bool`` (fault injection on the way out;
+    False drops the frame). rx_filter likewise with ``on_rx(msg) -> bool``.
+    """
+
+    def __init__(self, bus: can.BusABC, node: str, db=None, recorder=None):
+        self.bus = bus
+        self.node = node
+        self.db = db if db is not None else load_database()
+        self.codebook = Codebook(self.db, node)
+        self.rx = RxMonitor(self.codebook, node)
+        self.recorder = recorder
+        self.tx_filter = None
+        self.rx_filter = None
+        self.plant_tick_id = self.codebook[LOCKSTEP_PLANT_TICK].frame_id
+        self.tcu_done_id = self.codebook[LOCKSTEP_TCU_DONE].frame_id
+        self._plant_tick = self.codebook[LOCKSTEP_PLANT_TICK]
+        self._tcu_done = self.codebook[LOCKSTEP_TCU_DONE]
+        self.last_plant_tick = -1      # latest LOCKSTEP_PLANT_TICK seen (firmware side)
+        self.last_tcu_done = -1        # latest LOCKSTEP_TCU_DONE seen (plant side)
+        self.stop_requested = False    # LOCKSTEP_PLANT_TICK.StopRequest seen
+        self.tx_frames = 0
+        self.tx_errors = 0
+        self.rx_frames = 0
+        self.last_tx_error = ""
+
+    def codec(self, name: str) -> MessageCodec:
+        return self.codebook[name]
+
+    # ------------------------------------------------------------------------------------
+    def send(self, codec: MessageCodec, timestamp: float) -> None:
+        """Encode ``codec.values`` and send; bus errors are counted, never raised mid-loop."""
+        msg = codec.encode()
+        msg.timestamp = timestamp
+        self._send_msg(msg)
+
+    def _send_msg(self, msg: can.Message) -> None:
+        if self.tx_filter is not None and not codec_is_lockstep(self, msg) and not self.tx_filter.on_tx(msg):
+            return
+        try:
+            self.bus.send(msg)
+            self.tx_frames += 1
+        except can.CanError as exc:
+            self.tx_errors += 1
+            self.last_tx_error = str(exc)
+        if self.recorder is not None:
+            self.recorder.on_message(msg)
+
+    def send_plant_tick(self, tick: int, timestamp: float, stop: bool = False) -> None:
+        v = self._plant_tick.values
+        v[0] = float(tick)
+        v[1] = 1.0 if stop else 0.0
+        msg = self._plant_tick.encode()
+        msg.timestamp = timestamp
+        self._send_raw(msg)
+
+    def send_tcu_done(self, tick: int, timestamp: float) -> None:
+        self._tcu_done.values[0] = float(tick)
+        msg = self._tcu_done.encode()
+        msg.timestamp = timestamp
+        self._send_raw(msg)
+
+    def _send_raw(self, msg: can.Message) -> None:
+        try:
+            self.bus.send(msg)
+        except can.CanError as exc:
+            self.tx_errors += 1
+            self.last_tx_error = str(exc)
+
+    # ------------------------------------------------------------------------------------
+    def _handle(self, msg: can.Message, now_s: float) -> None:
+        self.rx_frames += 1
+        fid = msg.arbitration_id
+        if fid == self.plant_tick_id:
+            if self._plant_tick.decode(msg.data, msg.dlc) == 0:
+                self.last_plant_tick = int(self._plant_tick.values[0])
+                if self._plant_tick.values[1] > 0.5:
+                    self.stop_requested = True
+            return
+        if fid == self.tcu_done_id:
+            if self._tcu_done.decode(msg.data, msg.dlc) == 0:
+                self.last_tcu_done = int(self._tcu_done.values[0])
+            return
+        if self.recorder is not None:
+            self.recorder.on_message(msg)
+        if self.rx_filter is not None and not self.rx_filter.on_rx(msg):
+            return
+        self.rx.process(msg, now_s)
+
+    def drain(self, now_s: float) -> int:
+        """Process every frame already received (non-blocking). Returns the count."""
+        n = 0
+        bus = self.bus
+        while True:
+            msg = bus.recv(0.0)
+            if msg is None:
+                return n
+            self._handle(msg, now_s)
+            n += 1
+
+    def wait_plant_tick(self, tick: int, now_s: float, timeout_wall_s: float) -> None:
+        """Firmware side of lockstep: process frames until LOCKSTEP_PLANT_TICK >= tick."""
+        self._wait(lambda: self.last_plant_tick >= tick or self.stop_requested, now_s,
+                   timeout_wall_s, f"plant tick {tick}")
+
+    def wait_tcu_done(self, tick: int, now_s: float, timeout_wall_s: float) -> None:
+        """Plant side of lockstep: process frames until LOCKSTEP_TCU_DONE >= tick."""
+        self._wait(lambda: self.last_tcu_done >= tick, now_s, timeout_wall_s, f"firmware done for tick {tick}")
+
+    def _wait(self, cond, now_s: float, timeout_wall_s: float, what: str) -> None:
+        # The lambda per wait is one small allocation per tick in lockstep mode only; the
+        # real-time loop never waits here.
+        deadline = time.monotonic() + timeout_wall_s
+        bus = self.bus
+        while not cond():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                raise LockstepTimeout(f"{self.node}: no {what} within {timeout_wall_s:.1f} s "
+                                      f"(peer stopped or bus down)")
+            msg = bus.recv(min(remaining, 0.05))
+            if msg is not None:
+                self._handle(msg, now_s)
+
+    def close(self) -> None:
+        try:
+            self.bus.shutdown()
+        except Exception:  # noqa: BLE001 - shutting down on an exit path must not raise
+            pass
+
+
+def codec_is_lockstep(node: CanNode, msg: can.Message) -> bool:
+    fid = msg.arbitration_id
+    return fid == node.plant_tick_id or fid == node.tcu_done_id

@@ -1,0 +1,116 @@
+"""``brdct plant`` / ``python -m plant_sim``: run the bench process on a CAN bus."""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+
+from brdct_common.paramfile import ParamError
+from brdct_common.transport import BUS_KINDS, BusOpenError, open_bus
+
+from .bench import Bench
+from .params import VARIANT_FILES, load_bench_params
+from .scenarios import SCENARIO_NAMES, PHASE_NAMES, make_scenario
+
+
+def _terminate(signum, frame):
+    # SIGTERM ends the run like Ctrl-C: the loop's finally blocks flush every recording
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="brdct plant", description=__doc__)
+    ap.add_argument("--bus", default="auto", choices=BUS_KINDS, help="python-can interface (default auto)")
+    ap.add_argument("--channel", default=None, help="bus channel (vcan0, can0, or a brdct_unix name)")
+    ap.add_argument("--clock", default="lockstep", choices=("lockstep", "realtime"))
+    ap.add_argument("--variant", default="brdct", choices=tuple(VARIANT_FILES))
+    ap.add_argument("--params", default=None, help="bench parameter file (default: the variant's file)")
+    ap.add_argument("--scenario", default="idle", choices=SCENARIO_NAMES)
+    ap.add_argument("--mu-model-error", type=float, default=None,
+                    help="relative mu error injected into the firmware's actuator model (tie-up)")
+    ap.add_argument("--mu-physical-scale", type=float, default=1.0,
+                    help="scale of the physical disk mu (the 'physical mu deviates' case)")
+    ap.add_argument("--disturbance-observer", action="store_true")
+    ap.add_argument("--out", default=None, help="output directory for recordings and summary")
+    ap.add_argument("--record", default="blf,log", help="CAN log formats (blf, asc, log), comma separated")
+    ap.add_argument("--max-seconds", type=float, default=None, help="stop after this simulated time")
+    ap.add_argument("--quiet", action="store_true")
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from brdct_common.can_node import CanNode
+    from brdct_common.recording import CanRecorder
+    from .process import PlantConfig, PlantProcess
+
+    try:
+        params = load_bench_params(args.params or VARIANT_FILES[args.variant])
+    except ParamError as exc:
+        print(f"brdct plant: {exc}", file=sys.stderr)
+        return 2
+    if args.params and params.variant != args.variant:
+        print(f"brdct plant: {args.params} is a {params.variant!r} bench but --variant is {args.variant!r}",
+              file=sys.stderr)
+        return 2
+    try:
+        scenario = make_scenario(args.scenario, mu_model_error=args.mu_model_error,
+                                 mu_physical_scale=args.mu_physical_scale,
+                                 disturbance_observer=args.disturbance_observer)
+    except ValueError as exc:
+        print(f"brdct plant: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / ".write-test").write_text("")
+            (out / ".write-test").unlink()
+        except OSError as exc:
+            print(f"brdct plant: cannot write output directory {out}: {exc.strerror}", file=sys.stderr)
+            return 2
+    try:
+        bus = open_bus(args.bus, args.channel)
+    except BusOpenError as exc:
+        print(f"brdct plant: {exc}", file=sys.stderr)
+        return 3
+    signal.signal(signal.SIGTERM, _terminate)
+    recorder = None
+    if out is not None and args.record:
+        formats = tuple(f.strip() for f in args.record.split(",") if f.strip())
+        recorder = CanRecorder(out, basename="can", formats=formats)
+    node = CanNode(bus, "BENCH", recorder=recorder)
+    max_ticks = int(args.max_seconds / params.integration.tick_s) if args.max_seconds else None
+    proc = PlantProcess(Bench(params), scenario, node,
+                        PlantConfig(clock=args.clock, out_dir=out, max_ticks=max_ticks))
+
+    def progress(t, sc):
+        if not args.quiet:
+            fw = proc.fw
+            ph = PHASE_NAMES[fw.phase] if fw.valid and fw.phase < 10 else "-"
+            print(f"PROGRESS t={t:.2f}s phase={ph} gear={fw.gear} w_c1={proc.bench.i1 * proc.bench.w_d:.1f}rad/s",
+                  file=sys.stderr, flush=True)
+
+    rc = 0
+    try:
+        summary = proc.run(progress)
+        rc = 0 if summary["success"] else 1
+    except KeyboardInterrupt as exc:
+        summary = {"scenario": args.scenario, "success": False, "reason": f"interrupted ({exc})"}
+        rc = 130
+    finally:
+        if recorder is not None:
+            recorder.close()
+        node.close()
+    if not args.quiet:
+        print(json.dumps({k: summary.get(k) for k in ("scenario", "success", "reason", "sim_time_s",
+                                                      "speed_vs_realtime")}, default=str), file=sys.stderr)
+    if out is not None and rc == 130:
+        (out / "plant_summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,290 @@
+"""The bench process: the plant model behind the DBC's BENCH node.
+
+Per 0.5 ms tick: sample sensors -> send BENCH_SENSORS (and the 10/100 ms frames) -> in lockstep
+announce the tick and wait for the firmware's LOCKSTEP_TCU_DONE -> take the firmware's commands
+(receive supervision: hold the last command, retract both actuators after the command timeout)
+-> step the physics. The plant records all bus traffic (it is the bench's logger) and its own
+ground truth, and never dies on bus input: bad frames are counted and shown on BENCH_STATUS.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from brdct_common.can_node import CanNode
+from brdct_common.clock import DeadlineMonitor, LockstepClock, RealTimeClock
+from brdct_common.recording import SignalRecorder
+
+from .bench import ACT_CURRENT, ACT_HOLD, ACT_RETRACT, Bench, PS_OFF, PS_SPEED, PS_TORQUE
+from .scenarios import FirmwareView, Scenario
+from .sensors import BenchSensors
+
+TRUTH_COLUMNS = ("time_s", "w_ps", "w_c1", "w_c2", "w_v", "T_ps", "T_c1", "T_c2", "T_d", "T_v",
+                 "N1", "N2", "mu1", "mu2", "x1", "x2", "F1_true", "F2_true", "F1_meas", "F2_meas",
+                 "temp1", "temp2", "stuck1", "stuck2", "i1_cmd", "i2_cmd", "fw_phase", "fw_gear",
+                 "T1_est_mufree", "T2_est_mufree", "T1_est_conv", "T2_est_conv", "mu1_est", "mu2_est",
+                 "fw_fault")
+
+PLANT_IDLE, PLANT_RUNNING, PLANT_FINISHED, PLANT_FAULT, PLANT_STOPPING = range(5)
+
+
+@dataclass
+class PlantConfig:
+    clock: str = "lockstep"            # "lockstep" | "realtime"
+    lockstep_timeout_s: float = 10.0   # wall time to wait for the firmware each tick
+    startup_timeout_s: float = 30.0    # wall time for the firmware's first answer
+    out_dir: Path | None = None
+    record_truth: bool = True
+    max_ticks: int | None = None
+
+
+class PlantProcess:
+    """Runs one scenario on one bench over one CAN node."""
+
+    def __init__(self, bench: Bench, scenario: Scenario, node: CanNode, config: PlantConfig):
+        self.bench = bench
+        self.sensors = BenchSensors(bench.params.sensors, bench.params.actuator.screw_lead)
+        self.scenario = scenario
+        self.node = node
+        self.cfg = config
+        self.mode = PLANT_IDLE
+        self.fw = FirmwareView()
+        self.clamped = 0
+        self.cmd_timeouts = 0
+        self._retracted = False
+        self.monitor = DeadlineMonitor(bench.tick_s)
+        cb = node.codebook
+        self.c_sens = cb["BENCH_SENSORS"]
+        self.c_status = cb["BENCH_STATUS"]
+        self.c_req = cb["BENCH_DRIVER_REQUEST"]
+        self.c_ctrl = cb["BENCH_SCENARIO_CTRL"]
+        self.c_cmd = cb["TCU_ACTUATOR_CMD"]
+        self.c_fw = cb["TCU_STATUS"]
+        rx = node.rx
+        self.s_cmd = rx.state("TCU_ACTUATOR_CMD")
+        self.s_fw = rx.state("TCU_STATUS")
+        self.s_gear = rx.state("TCU_GEAR_CMD")
+        self.c_gear = cb["TCU_GEAR_CMD"]
+        ix = self.c_sens.index
+        self.ix_sens = [ix(n) for n in (
+            "Shaft1_EngagedGear", "Shaft2_EngagedGear", "Tick", "C1_EncoderCount", "C2_EncoderCount",
+            "C1_ActuatorForce", "C2_ActuatorForce", "PS_Speed", "Clutch1Shaft_Speed",
+            "Clutch2Shaft_Speed", "Wheel_Speed", "VT_PowerSource", "VT_Clutch1", "VT_Clutch2",
+            "VT_DriveShaft")]
+        ic = self.c_cmd.index
+        self.ix_cmd = [ic(n) for n in ("C1_Mode", "C2_Mode", "C1_MotorCurrentCmd", "C2_MotorCurrentCmd",
+                                       "PS_Mode", "PS_TorqueCmd", "PS_SpeedCmd")]
+        ifw = self.c_fw.index
+        self.ix_fw = [ifw(n) for n in ("Phase", "Gear", "TargetGear", "FaultCode", "C1_TorqueEstMuFree",
+                                       "C2_TorqueEstMuFree", "C1_TorqueEstConv", "C2_TorqueEstConv",
+                                       "C1_MuEst", "C2_MuEst")]
+        self.truth = None
+        self._row = [0.0] * len(TRUTH_COLUMNS)
+        if config.out_dir is not None and config.record_truth:
+            self.truth = SignalRecorder(Path(config.out_dir) / "plant_truth.csv", TRUTH_COLUMNS)
+        self.gear_rejects = 0
+
+    # ------------------------------------------------------------------------------------
+    def _send_periodic(self, tick: int, t: float) -> None:
+        s = self.sensors
+        b = self.bench
+        v = self.c_sens.values
+        ix = self.ix_sens
+        dtp = b.params.drivetrain
+        v[ix[0]] = float(dtp.shaft1_gear)
+        v[ix[1]] = float(dtp.shaft2_gear)
+        v[ix[2]] = float(tick)
+        v[ix[3]] = float(s.encoder[0])
+        v[ix[4]] = float(s.encoder[1])
+        v[ix[5]] = s.force[0]
+        v[ix[6]] = s.force[1]
+        v[ix[7]] = s.w_ps
+        v[ix[8]] = s.w_c1
+        v[ix[9]] = s.w_c2
+        v[ix[10]] = s.w_wheel
+        v[ix[11]] = s.T_ps
+        v[ix[12]] = s.T_c1
+        v[ix[13]] = s.T_c2
+        v[ix[14]] = s.T_d
+        self.node.send(self.c_sens, t)
+        if tick % 20 == 0:                        # 10 ms frames
+            r = self.scenario.requests
+            q = self.c_req.values
+            q[self.c_req.index("Request")] = float(r.request)
+            q[self.c_req.index("TargetGear")] = float(r.target_gear)
+            q[self.c_req.index("DriverTorqueDemand")] = r.driver_torque_nm
+            self.node.send(self.c_req, t)
+            st = self.c_status.values
+            rx = self.node.rx
+            rejected = rx.crc_error + rx.bad_length + rx.out_of_range + rx.unknown_id \
+                + rx.repeated + rx.out_of_order + self.gear_rejects
+            st[self.c_status.index("PlantMode")] = float(self.mode)
+            st[self.c_status.index("PlantFlags")] = float(b.flags | (8 if s.force_saturated else 0)
+                                                          | (16 if s.torque_saturated else 0))
+            st[self.c_status.index("ScenarioId")] = float(self.scenario.experiment_id)
+            st[self.c_status.index("RejectedFrames")] = float(min(rejected, 65535))
+            st[self.c_status.index("ClampedValues")] = float(min(self.clamped, 65535))
+            st[self.c_status.index("CmdTimeouts")] = float(min(self.cmd_timeouts, 65535))
+            st[self.c_status.index("C1_DiskTemp")] = b.temp1
+            st[self.c_status.index("C2_DiskTemp")] = b.temp2
+            st[self.c_status.index("PS_TorqueActual")] = b.T_ps
+            self.node.send(self.c_status, t)
+        if tick % 200 == 0:                       # 100 ms frame
+            r = self.scenario.requests
+            c = self.c_ctrl
+            cv = c.values
+            cv[c.index("Command")] = float(r.command)
+            cv[c.index("ExperimentId")] = float(r.experiment_id)
+            cv[c.index("InertiaPhaseControl")] = float(r.inertia_phase_control)
+            cv[c.index("DisturbanceObserver")] = float(r.disturbance_observer)
+            cv[c.index("MuModelError")] = r.mu_model_error
+            cv[c.index("ActuatorRampRate")] = r.ramp_rate_n_per_s
+            cv[c.index("PS_SpeedSetpoint")] = r.ps_speed_setpoint
+            cv[c.index("PS_TorqueSetpoint")] = r.ps_torque_setpoint
+            self.node.send(c, t)
+
+    def _clamp(self, value: float, lim: float) -> float:
+        if value > lim:
+            self.clamped += 1
+            return lim
+        if value < -lim:
+            self.clamped += 1
+            return -lim
+        return value
+
+    def _apply_commands(self) -> None:
+        b = self.bench
+        if not self.s_cmd.valid:
+            if self.s_cmd.accepted > 0 and not self._retracted:
+                # hold-last-command window is the DBC timeout (3 cycles); after it: retract
+                self.cmd_timeouts += 1
+                self._retracted = True
+                b.retract_all()
+            elif self.s_cmd.accepted == 0:
+                b.retract_all()
+            return
+        self._retracted = False
+        b.flags &= ~4
+        v = self.c_cmd.values
+        ix = self.ix_cmd
+        lim = b.params.actuator.current_limit
+        for clutch, im, ii in ((1, ix[0], ix[2]), (2, ix[1], ix[3])):
+            mode = int(v[im])
+            b.set_actuator(clutch, mode if mode in (ACT_RETRACT, ACT_CURRENT, ACT_HOLD) else ACT_RETRACT,
+                           self._clamp(v[ii], lim))
+        ps = b.params.power_source
+        mode = int(v[ix[4]])
+        b.set_power_source(mode if mode in (PS_OFF, PS_TORQUE, PS_SPEED) else PS_OFF,
+                           self._clamp(v[ix[5]], ps.torque_limit), self._clamp(v[ix[6]], ps.speed_limit))
+
+    def _check_gear_commands(self) -> None:
+        """The bench's gears are fixed (sec 3.1): a pre-select of another gear is rejected."""
+        if self.s_gear.valid:
+            g = self.c_gear.values
+            want1 = int(g[self.c_gear.index("Shaft1_Preselect")])
+            want2 = int(g[self.c_gear.index("Shaft2_Preselect")])
+            dtp = self.bench.params.drivetrain
+            if (want1 not in (0, dtp.shaft1_gear)) or (want2 not in (0, dtp.shaft2_gear)):
+                self.gear_rejects += 1
+
+    def _update_fw_view(self) -> None:
+        fw = self.fw
+        fw.valid = self.s_fw.valid
+        if fw.valid:
+            v = self.c_fw.values
+            fw.phase = int(v[self.ix_fw[0]])
+            fw.gear = int(v[self.ix_fw[1]])
+            fw.target_gear = int(v[self.ix_fw[2]])
+            fw.fault_code = int(v[self.ix_fw[3]])
+
+    def _record(self, t: float) -> None:
+        if self.truth is None:
+            return
+        b = self.bench
+        s = self.sensors
+        r = self._row
+        fv = self.c_fw.values
+        ixf = self.ix_fw
+        vals = (t, b.w_ps, b.i1 * b.w_d, b.i2 * b.w_d, b.w_v, b.T_ps, b.T_c1, b.T_c2, b.T_d, b.T_v,
+                b.N1, b.N2, b.mu1, b.mu2, b.act1.x, b.act2.x, s.force_true[0] * b.pack.p.force_sensor_lever,
+                s.force_true[1] * b.pack.p.force_sensor_lever, s.force[0], s.force[1], b.temp1, b.temp2,
+                1.0 if b.stuck1 else 0.0, 1.0 if b.stuck2 else 0.0, b.act1.current_cmd, b.act2.current_cmd,
+                fv[ixf[0]], fv[ixf[1]], fv[ixf[4]], fv[ixf[5]], fv[ixf[6]], fv[ixf[7]], fv[ixf[8]], fv[ixf[9]],
+                fv[ixf[3]])
+        r[:] = vals
+        self.truth.append(r)
+
+    # ------------------------------------------------------------------------------------
+    def run(self, progress=None) -> dict:
+        """Run the scenario to its end; returns a summary dict. Always flushes recordings."""
+        lockstep = self.cfg.clock == "lockstep"
+        clock = LockstepClock(self.bench.tick_s) if lockstep else RealTimeClock(self.bench.tick_s)
+        node = self.node
+        b = self.bench
+        self.scenario.start(b)
+        self.mode = PLANT_RUNNING
+        t_wall0 = time.monotonic()
+        tick = 0
+        error = None
+        try:
+            while True:
+                t = b.t
+                if self.cfg.max_ticks is not None and tick >= self.cfg.max_ticks:
+                    self.scenario.finish(t, False, f"max ticks {self.cfg.max_ticks} reached")
+                t_c0 = time.perf_counter()
+                self.sensors.sample(b)
+                self._send_periodic(tick, t)
+                stop = self.scenario.finished
+                if lockstep:
+                    node.send_plant_tick(tick, t, stop)
+                    if stop:
+                        break
+                    node.wait_tcu_done(tick, t, self.cfg.startup_timeout_s if tick == 0
+                                       else self.cfg.lockstep_timeout_s)
+                else:
+                    if stop:
+                        node.send_plant_tick(tick, t, True)   # tells the firmware to end too
+                        break
+                    node.drain(t)
+                node.rx.check_timeouts(t)
+                self._apply_commands()
+                self._check_gear_commands()
+                self._update_fw_view()
+                self.scenario.update(t, b, self.fw)
+                b.step()
+                self._record(t)
+                self.monitor.record(time.perf_counter() - t_c0, 0.0 if lockstep else clock.last_lateness_s)
+                tick += 1
+                if progress is not None and tick % 200 == 0:
+                    progress(t, self.scenario)
+                if not lockstep:
+                    clock.wait()
+        except Exception as exc:  # reported in the summary, recordings still flushed below
+            error = f"{type(exc).__name__}: {exc}"
+            self.scenario.finish(b.t, False, error)
+            self.mode = PLANT_FAULT
+        finally:
+            if self.truth is not None:
+                self.truth.close()
+        self.mode = PLANT_FINISHED if error is None else PLANT_FAULT
+        wall = time.monotonic() - t_wall0
+        rx = node.rx
+        summary = self.scenario.summary()
+        summary.update({
+            "variant": b.variant, "clock": self.cfg.clock, "sim_time_s": b.t, "ticks": tick,
+            "wall_time_s": wall, "speed_vs_realtime": b.t / wall if wall > 0 else math.inf,
+            "error": error,
+            "plant_rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,
+                         "out_of_order": rx.out_of_order, "crc_error": rx.crc_error,
+                         "bad_length": rx.bad_length, "out_of_range": rx.out_of_range,
+                         "unknown_id": rx.unknown_id, "stale": rx.stale},
+            "plant_clamped": self.clamped, "plant_cmd_timeouts": self.cmd_timeouts,
+            "plant_flags": b.flags, "self_lock_events": b.self_lock_events,
+            "plant_tick_compute": self.monitor.summary(),
+        })
+        if self.cfg.out_dir is not None:
+            (Path(self.cfg.out_dir) / "plant_summary.json").write_text(json.dumps(summary, indent=2, default=str))
+        return summary

@@ -1,0 +1,199 @@
+"""Bench scenarios: what the bench host (driver requests, load module, experiment control) does
+over time. The plant process runs one scenario; the firmware only sees its CAN frames.
+
+Each scenario sets the fields of its ``requests`` (sent as BENCH_DRIVER_REQUEST and
+BENCH_SCENARIO_CTRL), reacts to the bench state and to the firmware's TCU_STATUS, and decides
+when the run is finished and whether it succeeded.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+RPM = 2.0 * math.pi / 60.0
+
+# DBC value tables (BENCH_DRIVER_REQUEST.Request, BENCH_SCENARIO_CTRL.ExperimentId/Command,
+# TCU_STATUS.Phase)
+REQ_NONE, REQ_LAUNCH, REQ_DRIVE, REQ_UPSHIFT, REQ_DOWNSHIFT, REQ_NEUTRAL, REQ_RESET_FAULT = range(7)
+EXP_NONE, EXP_LAUNCH_FORWARD, EXP_LAUNCH_BACKWARD, EXP_UPSHIFT_VALIDATION, EXP_TIEUP, EXP_DEMO, \
+    EXP_FAULT_CAMPAIGN = range(7)
+CMD_IDLE, CMD_START, CMD_STOP = range(3)
+PH_NEUTRAL, PH_LAUNCH, PH_ENGAGED, PH_PRESELECT, PH_TORQUE, PH_INERTIA, PH_LOCKUP, PH_FAULT, \
+    PH_EXPERIMENT, PH_INIT = range(10)
+PHASE_NAMES = ("NEUTRAL", "LAUNCH", "ENGAGED", "PRESELECT", "TORQUE_PHASE", "INERTIA_PHASE",
+               "LOCKUP", "FAULT_SAFE", "EXPERIMENT", "INIT")
+
+
+@dataclass
+class Requests:
+    """What the bench host sends to the firmware (physical values of the DBC signals)."""
+    request: int = REQ_NONE
+    target_gear: int = 0
+    driver_torque_nm: float = 0.0
+    command: int = CMD_IDLE
+    experiment_id: int = EXP_NONE
+    inertia_phase_control: int = 1
+    disturbance_observer: int = 0
+    mu_model_error: float = 0.0
+    ramp_rate_n_per_s: float = 0.0
+    ps_speed_setpoint: float = 0.0
+    ps_torque_setpoint: float = 0.0
+
+
+@dataclass
+class FirmwareView:
+    """The plant's decoded view of TCU_STATUS (updated by the plant process)."""
+    valid: bool = False
+    phase: int = PH_INIT
+    gear: int = 0
+    target_gear: int = 0
+    fault_code: int = 0
+
+
+@dataclass
+class Scenario:
+    name: str
+    experiment_id: int
+    time_limit_s: float
+    requests: Requests = field(default_factory=Requests)
+    finished: bool = False
+    success: bool = False
+    reason: str = ""
+    events: list = field(default_factory=list)
+    phases_seen: list = field(default_factory=list)
+    t_shift_start: float = math.nan
+    t_shift_end: float = math.nan
+    mu_physical_scale: float = 1.0      # "physical mu deviates" injection on the plant side
+
+    def start(self, bench) -> None:
+        self.requests.command = CMD_START
+        self.requests.experiment_id = self.experiment_id
+        bench.friction1.scale = self.mu_physical_scale
+        bench.friction2.scale = self.mu_physical_scale
+
+    def _track(self, t: float, fw: FirmwareView) -> None:
+        if fw.valid and (not self.phases_seen or self.phases_seen[-1] != fw.phase):
+            self.phases_seen.append(fw.phase)
+            self.events.append((round(t, 4), "phase", PHASE_NAMES[fw.phase] if fw.phase < 10 else fw.phase))
+
+    def finish(self, t: float, success: bool, reason: str) -> None:
+        if not self.finished:
+            self.finished = True
+            self.success = success
+            self.reason = reason
+            self.events.append((round(t, 4), "finish", reason))
+            self.requests.command = CMD_STOP
+
+    def update(self, t: float, bench, fw: FirmwareView) -> None:
+        self._track(t, fw)
+        if fw.valid and fw.phase == PH_FAULT and not self.finished:
+            self.finish(t, False, f"firmware entered FAULT_SAFE (fault code {fw.fault_code})")
+        if t > self.time_limit_s and not self.finished:
+            self.finish(t, False, f"time limit {self.time_limit_s} s reached")
+
+    def summary(self) -> dict:
+        return {"scenario": self.name, "success": self.success, "reason": self.reason,
+                "phases": [PHASE_NAMES[p] for p in self.phases_seen if p < 10],
+                "shift_start_s": self.t_shift_start, "shift_end_s": self.t_shift_end,
+                "events": self.events}
+
+
+@dataclass
+class IdleScenario(Scenario):
+    """Nothing requested; runs for its time limit (bus and timeout checks)."""
+
+    def update(self, t, bench, fw):
+        self._track(t, fw)
+        if t >= self.time_limit_s:
+            self.finish(t, True, "idle run complete")
+
+
+@dataclass
+class LaunchExperiment(Scenario):
+    """Sec 3.3.1 / 3.3.2: PS held at a speed, clutch-1 actuator force ramped by the firmware,
+    vehicle held by the load module's brake."""
+    ps_speed_rpm: float = 370.0
+    ramp_rate: float = 250.0        # N/s of actuator force
+    spin_up_s: float = 1.0
+    ramp_s: float = 2.4
+
+    def start(self, bench):
+        super().start(bench)
+        bench.brake_cmd = bench.params.road_load.brake_torque_max
+        r = self.requests
+        r.ps_speed_setpoint = self.ps_speed_rpm * RPM
+        r.ramp_rate_n_per_s = self.ramp_rate
+
+    def update(self, t, bench, fw):
+        super().update(t, bench, fw)
+        if not self.finished and t >= self.spin_up_s + self.ramp_s + 0.3:
+            self.finish(t, fw.phase == PH_EXPERIMENT, "ramp complete" if fw.phase == PH_EXPERIMENT
+                        else f"firmware not in EXPERIMENT phase (phase {fw.phase})")
+
+
+@dataclass
+class UpshiftScenario(Scenario):
+    """Sec 3.3.3 / 3.4: launch in gear 1 with constant PS torque, up-shift 1->2 when the
+    clutch-1 shaft reaches the shift speed; finished when gear 2 is engaged."""
+    ps_torque_nm: float = 21.0
+    shift_speed_rpm: float = 300.0
+    mu_model_error: float = 0.0
+    inertia_phase_control: int = 1
+    disturbance_observer: int = 0
+    _engaged2_since: float = math.nan
+
+    def start(self, bench):
+        super().start(bench)
+        r = self.requests
+        r.driver_torque_nm = self.ps_torque_nm
+        r.ps_torque_setpoint = self.ps_torque_nm
+        r.mu_model_error = self.mu_model_error
+        r.inertia_phase_control = self.inertia_phase_control
+        r.disturbance_observer = self.disturbance_observer
+        r.request = REQ_LAUNCH
+        r.target_gear = 1
+
+    def update(self, t, bench, fw):
+        super().update(t, bench, fw)
+        if self.finished:
+            return
+        r = self.requests
+        if r.request == REQ_LAUNCH and fw.valid and fw.phase == PH_ENGAGED and fw.gear == 1:
+            r.request = REQ_DRIVE
+            self.events.append((round(t, 4), "engaged gear 1", ""))
+        if r.request == REQ_DRIVE and fw.gear == 1 and bench.i1 * bench.w_d >= self.shift_speed_rpm * RPM:
+            r.request = REQ_UPSHIFT
+            r.target_gear = 2
+            self.t_shift_start = t
+            self.events.append((round(t, 4), "upshift request", f"w_c1 = {bench.i1 * bench.w_d / RPM:.0f} rpm"))
+        if r.request == REQ_UPSHIFT and fw.phase == PH_ENGAGED and fw.gear == 2:
+            if math.isnan(self._engaged2_since):
+                self._engaged2_since = t
+                self.t_shift_end = t
+            if t - self._engaged2_since >= 0.5:
+                self.finish(t, True, "up-shift 1->2 completed")
+
+
+SCENARIO_NAMES = ("idle", "launch-forward", "launch-backward", "upshift-validation", "tieup",
+                  "demo", "e2e")
+
+
+def make_scenario(name: str, *, mu_model_error: float | None = None,
+                  mu_physical_scale: float = 1.0, disturbance_observer: bool = False) -> Scenario:
+    """Scenario by name; unknown names raise ValueError listing the known ones."""
+    if name == "idle":
+        return IdleScenario("idle", EXP_NONE, 2.0)
+    if name == "launch-forward":
+        return LaunchExperiment("launch-forward", EXP_LAUNCH_FORWARD, 6.0, ps_speed_rpm=370.0)
+    if name == "launch-backward":
+        return LaunchExperiment("launch-backward", EXP_LAUNCH_BACKWARD, 6.0, ps_speed_rpm=-400.0)
+    if name in ("upshift-validation", "demo", "e2e"):
+        exp = {"upshift-validation": EXP_UPSHIFT_VALIDATION, "demo": EXP_DEMO, "e2e": EXP_DEMO}[name]
+        return UpshiftScenario(name, exp, 12.0, mu_model_error=mu_model_error or 0.0,
+                               mu_physical_scale=mu_physical_scale,
+                               disturbance_observer=int(disturbance_observer))
+    if name == "tieup":
+        return UpshiftScenario("tieup", EXP_TIEUP, 12.0, inertia_phase_control=0,
+                               mu_model_error=-0.4 if mu_model_error is None else mu_model_error,
+                               mu_physical_scale=mu_physical_scale)
+    raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")

@@ -1,0 +1,163 @@
+"""``brdct bench SCENARIO``: start plant and firmware as two OS processes on one CAN bus, show
+progress, stop both cleanly (success, failure, Ctrl-C), leave recordings and result.json.
+
+The two processes share nothing but the bus: ``python -m plant_sim`` and ``python -m
+firmware_py`` with the same --bus/--channel/--clock. ``--bus auto`` uses SocketCAN vcan0 when it
+exists and otherwise the local brdct_unix stand-in (a fresh channel per run, so parallel runs
+never hear each other).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from brdct_common.transport import BUS_KINDS, vcan_available
+
+SCENARIOS = ("launch-forward", "launch-backward", "upshift-validation", "tieup", "demo", "e2e", "idle")
+
+
+def resolve_bus(kind: str, channel: str | None) -> tuple[str, str]:
+    """Concrete (interface, channel) for ``--bus``/``--channel``."""
+    if kind == "auto":
+        ch = channel or "vcan0"
+        if vcan_available(ch):
+            return "socketcan", ch
+        kind = "brdct_unix"
+        channel = None
+    if kind == "brdct_unix":
+        return kind, channel or f"bench-{os.getpid()}-{int(time.time() * 1000) % 100000}"
+    if kind == "socketcan":
+        return kind, channel or "vcan0"
+    if kind == "virtual":
+        raise SystemExit("brdct bench: the 'virtual' bus lives inside one process; two processes need "
+                         "socketcan or brdct_unix")
+    return kind, channel or "brdct0"
+
+
+def run_bench(scenario: str, out: Path, *, bus: str = "auto", channel: str | None = None,
+              clock: str = "lockstep", variant: str = "brdct", extra_plant: list[str] | None = None,
+              extra_firmware: list[str] | None = None, quiet: bool = False,
+              timeout_s: float = 1800.0) -> dict:
+    """Run one scenario with both processes; returns the combined result dict."""
+    iface, ch = resolve_bus(bus, channel)
+    out.mkdir(parents=True, exist_ok=True)
+    py = sys.executable
+    common = ["--bus", iface, "--channel", ch, "--clock", clock, "--variant", variant]
+    fw_cmd = [py, "-m", "firmware_py", *common, "--out", str(out), *(extra_firmware or [])]
+    pl_cmd = [py, "-m", "plant_sim", *common, "--scenario", scenario, "--out", str(out),
+              *(extra_plant or [])]
+    if clock == "realtime":
+        fw_cmd.append("--realtime-setup")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    t0 = time.monotonic()
+    fw = subprocess.Popen(fw_cmd, env=env, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.3 if iface != "socketcan" else 0.1)   # firmware listens before the plant talks
+    pl = subprocess.Popen(pl_cmd, env=env, stderr=subprocess.PIPE, text=True)
+    interrupted = False
+    plant_log: list[str] = []
+    last = ""
+    try:
+        for line in pl.stderr:
+            line = line.rstrip()
+            if line.startswith("PROGRESS"):
+                last = line[len("PROGRESS "):]
+                if not quiet and sys.stderr.isatty():
+                    print(f"\r[{scenario} {variant}] {last:<70}", end="", file=sys.stderr, flush=True)
+            else:
+                plant_log.append(line)
+            if time.monotonic() - t0 > timeout_s:
+                raise TimeoutError(f"scenario {scenario} exceeded {timeout_s} s wall time")
+        pl.wait()
+        try:
+            fw.wait(timeout=15.0)
+        except subprocess.TimeoutExpired:
+            fw.send_signal(signal.SIGTERM)
+            fw.wait(timeout=10.0)
+    except (KeyboardInterrupt, TimeoutError) as exc:
+        interrupted = True
+        for p in (pl, fw):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in (pl, fw):
+            try:
+                p.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        plant_log.append(f"interrupted: {exc!r}")
+    finally:
+        fw_err = fw.stderr.read() if fw.stderr else ""
+        if not quiet and sys.stderr.isatty():
+            print(file=sys.stderr)
+    result: dict = {"scenario": scenario, "variant": variant, "bus": iface, "channel": ch,
+                    "clock": clock, "out_dir": str(out), "wall_time_s": time.monotonic() - t0,
+                    "plant_exit": pl.returncode, "firmware_exit": fw.returncode,
+                    "interrupted": interrupted}
+    for name in ("plant_summary.json", "firmware_summary.json"):
+        p = out / name
+        if p.exists():
+            result[name.split("_")[0]] = json.loads(p.read_text())
+    result["plant_stderr_tail"] = plant_log[-20:]
+    result["firmware_stderr_tail"] = fw_err.splitlines()[-20:]
+    plant = result.get("plant", {})
+    result["success"] = bool(plant.get("success")) and fw.returncode == 0 and not interrupted
+    (out / "result.json").write_text(json.dumps(result, indent=2, default=str))
+    return result
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="brdct bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
+    ap.add_argument("--bus", default="auto", choices=BUS_KINDS)
+    ap.add_argument("--channel", default=None)
+    ap.add_argument("--clock", default="lockstep", choices=("lockstep", "realtime"))
+    ap.add_argument("--variant", default="brdct", choices=("brdct", "conventional"))
+    ap.add_argument("--out", default=None, help="output directory (default out/<scenario>-<variant>)")
+    ap.add_argument("--no-report", action="store_true", help="skip the report after the run")
+    ap.add_argument("--quiet", action="store_true")
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.scenario not in SCENARIOS:
+        print(f"brdct bench: unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}", file=sys.stderr)
+        return 2
+    out = Path(args.out or f"out/{args.scenario}-{args.variant}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        print(f"brdct bench: cannot write output directory {out}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    result = run_bench(args.scenario, out, bus=args.bus, channel=args.channel, clock=args.clock,
+                       variant=args.variant, quiet=args.quiet)
+    try:
+        from tools.experiments import analyse_run
+        analysis = analyse_run(out, result)
+        result["analysis"] = analysis
+        (out / "result.json").write_text(json.dumps(result, indent=2, default=str))
+    except ImportError:
+        pass
+    if not args.no_report:
+        try:
+            from tools.report import write_report
+            path = write_report(out)
+            print(f"report: {path}", file=sys.stderr)
+        except ImportError:
+            pass
+    status = "ok" if result["success"] else "FAILED"
+    plant = result.get("plant", {})
+    print(f"{args.scenario} [{args.variant}, {result['bus']}:{result['channel']}, {args.clock}]: {status}"
+          f" - {plant.get('reason', 'no plant summary')}; output in {out}", file=sys.stderr)
+    if not result["success"]:
+        for line in result["plant_stderr_tail"][-5:] + result["firmware_stderr_tail"][-5:]:
+            print(f"  | {line}", file=sys.stderr)
+    return 0 if result["success"] else 1
