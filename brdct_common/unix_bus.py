@@ -29,7 +29,9 @@ Medium model (a shared CAN bus on one host):
   a SocketCAN raw socket without ``CAN_RAW_FD_FRAMES``). FD payloads whose length is not a
   valid FD length are zero-padded to the next one, as the Linux kernel does.
 - received ``Message.timestamp`` is the sender's ``time.time()`` at send (the "on-wire" time),
-  so every listener records the same timestamp for the same frame.
+  so every listener records the same timestamp for the same frame; with
+  ``preserve_timestamps=True`` it is the ``msg.timestamp`` given to ``send`` (lockstep
+  virtual time).
 
 Differences from real CAN: no arbitration or bus-off, no bit timing or frame duration (a frame
 arrives in microseconds regardless of its length and bit rate), no ACK, no error frames or
@@ -107,6 +109,8 @@ class UnixSocketBus(can.BusABC):
     :param socket_dir: base directory (default: see :func:`default_socket_dir`).
     :param send_timeout: seconds to wait for a peer whose receive queue is full before
         raising ``can.CanOperationError`` (default 0.02 s); ``send(msg, timeout)`` overrides it.
+    :param preserve_timestamps: send ``msg.timestamp`` (e.g. lockstep virtual time) instead of
+        the sender's ``time.time()`` (like python-can's virtual bus option of the same name).
     """
 
     def __init__(
@@ -117,6 +121,7 @@ class UnixSocketBus(can.BusABC):
         fd: bool = True,
         socket_dir: Optional[str] = None,
         send_timeout: float = 0.02,
+        preserve_timestamps: bool = False,
         **kwargs: Any,
     ) -> None:
         channel = str(channel) if channel is not None else "brdct0"
@@ -125,6 +130,7 @@ class UnixSocketBus(can.BusABC):
         self.fd = bool(fd)
         self.receive_own_messages = bool(receive_own_messages)
         self.send_timeout = float(send_timeout)
+        self.preserve_timestamps = bool(preserve_timestamps)
         #: received datagrams that were not valid frames (bad magic/length)
         self.rejected_datagrams = 0
         #: FD frames dropped because this bus was opened with fd=False
@@ -270,12 +276,13 @@ class UnixSocketBus(can.BusABC):
                 )
             padded = n
         buf = self._tx_buf
+        stamp = msg.timestamp if self.preserve_timestamps else time.time()
         if msg.is_remote_frame:
             flags |= FLAG_REMOTE
-            HEADER.pack_into(buf, 0, MAGIC, flags, msg.dlc, 0, msg.arbitration_id, self._token, time.time())
+            HEADER.pack_into(buf, 0, MAGIC, flags, msg.dlc, 0, msg.arbitration_id, self._token, stamp)
             size = HEADER.size
         else:
-            HEADER.pack_into(buf, 0, MAGIC, flags, padded, 0, msg.arbitration_id, self._token, time.time())
+            HEADER.pack_into(buf, 0, MAGIC, flags, padded, 0, msg.arbitration_id, self._token, stamp)
             start = HEADER.size
             if n:
                 buf[start:start + n] = data

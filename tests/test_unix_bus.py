@@ -253,3 +253,18 @@ def test_too_long_socket_path_is_a_clear_error(tmp_path):
         UnixSocketBus("x", socket_dir=str(deep))
     with pytest.raises(ValueError, match="invalid channel"):
         UnixSocketBus("a/b", socket_dir=str(tmp_path))
+
+
+def test_preserve_timestamps_carries_sender_time(socket_dir):
+    """With preserve_timestamps=True the receiver sees the msg.timestamp given to send()
+    (lockstep virtual time), exactly; without it the send wall time."""
+    a, b = UnixSocketBus("ts", preserve_timestamps=True), UnixSocketBus("ts")
+    try:
+        a.send(can.Message(timestamp=0.0125, arbitration_id=0x10, data=b"\x01", is_extended_id=False))
+        assert b.recv(0.5).timestamp == 0.0125
+        t_before = time.time()
+        b.send(can.Message(timestamp=0.0125, arbitration_id=0x11, data=b"\x01", is_extended_id=False))
+        assert a.recv(0.5).timestamp >= t_before
+    finally:
+        a.shutdown()
+        b.shutdown()
