@@ -1,0 +1,390 @@
+"""Firmware calibration: the TCU's own description of its clutch packs and actuators.
+
+One TOML file per variant (``params/firmware_brdct.toml``, ``params/firmware_conventional.toml``),
+loaded once at start-up into frozen dataclasses. Validation errors name the file, section, key and
+value (via :mod:`brdct_common.paramfile`). Cross-field checks:
+
+- constraint 1 of sec 2.1 (no self-locking): tan(alpha) > mu_design_max * R_c / R_b;
+- the eq-15 torque loop gain must exceed 1 / (R_b tan(alpha) + L R_a) (otherwise the loop is
+  positive feedback, see docs/actuator_model.md, "why not a plain force loop");
+- the eq-34 mu table: strictly increasing breakpoints, mu in (0, 1).
+
+Units: SI. Angles are converted from degrees, lengths from mm, at load time.
+
+The generalized pack coordinate ``q`` is theta_BR [rad] for the BR-DCT and the pressure-plate
+travel x_p [m] for the conventional pack; every map of :mod:`firmware_py.pack_maps` is a function
+of ``q``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from brdct_common.paramfile import ParamError, Section, load_toml
+
+VARIANTS = ("brdct", "conventional")
+
+
+class CalibrationError(ParamError):
+    """The firmware calibration file is missing, malformed or physically impossible."""
+
+
+@dataclass(frozen=True)
+class PackCalibration:
+    """Clutch pack geometry and maps (sec 2, Table 2). Lengths in m, angles in rad, forces in N."""
+
+    variant: str
+    R_c: float                 # clutch disk effective radius [m]
+    R_a: float                 # lever actuation radius [m] (BR-DCT)
+    R_s: float                 # return spring actuation radius [m] (BR-DCT)
+    R_b: float                 # ball actuation radius [m] (BR-DCT)
+    alpha: float               # ramp angle [rad]
+    beta_min: float            # return spring angle at full engagement [rad]
+    beta_max: float            # return spring angle at the open end [rad]
+    lever_L0: float            # L(q=0) [-], eq 7
+    lever_L_slope: float       # dL/dq [1/rad]
+    spring_preload_N: float    # F_s(q=0)
+    spring_rate: float         # dF_s/dq [N/rad] (BR-DCT) or [N/m] (conventional)
+    cushion_k1: float          # N(Delta) = k1 Delta + k3 Delta^3 [N/m]
+    cushion_k3: float          # [N/m^3]
+    touch_point_q: tuple[float, float]   # per clutch (index 1, 2) [rad] or [m]
+    release_travel_per_q: float          # dx_r/dq [m/rad] or [m/m] (= lever ratio)
+    compression_per_q: float             # dDelta/dq: R_b tan(alpha) [m/rad] or 1 [m/m]
+    force_lever: float                   # F_a = force_lever * F_measured [-]
+    q_max: float                         # end stop of the pack coordinate
+
+
+@dataclass(frozen=True)
+class EncoderCalibration:
+    pulses_per_rev: int
+    quadrature: int
+
+    @property
+    def counts_per_rev(self) -> int:
+        return self.pulses_per_rev * self.quadrature
+
+
+@dataclass(frozen=True)
+class ActuatorCalibration:
+    """DC motor + ball screw, nominal (sec 2.2.1). Screw force F_m = k_t i (2 pi / p) eta."""
+
+    screw_lead_m: float
+    screw_efficiency: float
+    torque_constant_Nm_per_A: float
+    motor_inertia_kgm2: float
+    coulomb_friction_N: float
+    viscous_friction_Ns_per_m: float
+    current_loop_tau_s: float
+    current_limit_A: float
+    travel_max_m: float
+
+    @property
+    def force_per_amp_N_per_A(self) -> float:
+        """Screw output force per motor current: k_t (2 pi / p) eta [N/A]."""
+        return self.torque_constant_Nm_per_A * 2.0 * math.pi / self.screw_lead_m * self.screw_efficiency
+
+    @property
+    def equivalent_mass_kg(self) -> float:
+        """Motor inertia seen at the screw output: m_eq = J_m (2 pi / p)^2 [kg]."""
+        w = 2.0 * math.pi / self.screw_lead_m
+        return self.motor_inertia_kgm2 * w * w
+
+
+@dataclass(frozen=True)
+class FrictionModelCalibration:
+    """mu-based torque models: eq 34's mu table over release travel and the position_mu model."""
+
+    mu_design_min: float
+    mu_design_max: float
+    mu_model: float
+    mu_table_x_r_m: tuple[float, ...]
+    mu_table_mu: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class ObserverCalibration:
+    N_min_N: float
+    velocity_filter_tau_s: float
+
+
+@dataclass(frozen=True)
+class ControlCalibration:
+    """Actuator loop gains and limits; see docs/actuator_model.md for the derivation."""
+
+    force_kp: float
+    force_ki_per_s: float
+    force_integral_limit_N: float
+    damping_Ns_per_m: float
+    torque_force_gain_N_per_Nm: float
+    torque_ki_N_per_Nm_s: float
+    torque_integral_limit_N: float
+    torque_integral_band_Nm: float
+    position_kp_N_per_m: float
+    position_kd_Ns_per_m: float
+    position_ki_N_per_m_s: float
+    position_integral_limit_N: float
+    friction_feedforward: bool
+    friction_ff_speed_m_per_s: float
+    torque_rate_Nm_per_s: float
+    force_rate_N_per_s: float
+    approach_speed_m_per_s: float
+    approach_decel_m_per_s2: float
+    creep_speed_m_per_s: float
+    kiss_band_m: float
+    standby_gap_m: float
+    torque_zero_Nm: float
+    open_current_A: float
+    open_hold_current_A: float
+    open_soft_zone_m: float
+    open_damping_Ns_per_m: float
+    open_margin_m: float
+    open_confirm_s: float
+    hold_closed_force_N: float
+
+
+@dataclass(frozen=True)
+class DisturbanceObserverCalibration:
+    enabled: bool
+    filter_tau_s: float
+    forgetting_tau_s: float
+    sign_speed_m_per_s: float
+    min_speed_m_per_s: float
+    min_force_N: float
+    e_max: float
+
+
+@dataclass(frozen=True)
+class FirmwareCalibration:
+    """The whole firmware calibration of one variant (both clutches)."""
+
+    source: str
+    variant: str
+    pack: PackCalibration
+    encoder: EncoderCalibration
+    actuator: ActuatorCalibration
+    friction_model: FrictionModelCalibration
+    observer: ObserverCalibration
+    control: ControlCalibration
+    disturbance_observer: DisturbanceObserverCalibration
+
+    def touch_point_q(self, clutch_index: int) -> float:
+        """Touch (kiss) point of clutch 1 or 2 in the pack coordinate q."""
+        return self.pack.touch_point_q[check_clutch_index(clutch_index) - 1]
+
+
+def check_clutch_index(clutch_index: Any) -> int:
+    """Clutch numbering follows the DBC (C1_*, C2_*): 1 or 2."""
+    if isinstance(clutch_index, bool) or clutch_index not in (1, 2):
+        raise ValueError(f"clutch_index must be 1 or 2 (DBC C1_/C2_), got {clutch_index!r}")
+    return int(clutch_index)
+
+
+# ---------------------------------------------------------------------------------------------
+# loading
+
+def _boolean(sec: Section, key: str) -> bool:
+    if not sec.has(key):
+        raise sec.error(key, "missing")
+    value = sec._table[key]  # noqa: SLF001 - paramfile.Section has no boolean accessor
+    if not isinstance(value, bool):
+        raise sec.error(key, f"expected true or false, got {value!r}")
+    return value
+
+
+def _number_list(sec: Section, key: str, *, length: int | None = None,
+                 positive: bool = False) -> tuple[float, ...]:
+    if not sec.has(key):
+        raise sec.error(key, "missing")
+    value = sec._table[key]  # noqa: SLF001 - paramfile.Section has no array accessor
+    if not isinstance(value, list) or not value:
+        raise sec.error(key, f"expected a non-empty array of numbers, got {value!r}")
+    out = []
+    for i, v in enumerate(value):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+            raise sec.error(key, f"element {i} must be a finite number, got {v!r}")
+        if positive and v <= 0:
+            raise sec.error(key, f"element {i} must be > 0, got {v!r}")
+        out.append(float(v))
+    if length is not None and len(out) != length:
+        raise sec.error(key, f"expected {length} elements, got {len(out)}")
+    return tuple(out)
+
+
+def _pack_brdct(sec: Section) -> PackCalibration:
+    mm, deg = 1e-3, math.pi / 180.0
+    R_a = sec.positive("R_a_mm") * mm
+    R_s = sec.positive("R_s_mm") * mm
+    R_c = sec.positive("R_c_mm") * mm
+    R_b = sec.positive("R_b_mm") * mm
+    alpha = sec.number("alpha_deg", minimum=0.0, exclusive_min=True, maximum=89.0) * deg
+    beta_min = sec.nonnegative("beta_min_deg", maximum=89.0) * deg
+    beta_max = sec.nonnegative("beta_max_deg", maximum=89.0) * deg
+    L0 = sec.positive("lever_L0")
+    L_slope = sec.number("lever_L_slope")
+    Fs0 = sec.nonnegative("spring_preload_N")
+    k_s = sec.nonnegative("spring_rate_N_per_rad")
+    k1 = sec.positive("cushion_k1_N_per_m")
+    k3 = sec.nonnegative("cushion_k3_N_per_m3")
+    touch = _number_list(sec, "touch_point_theta_rad", length=2, positive=True)
+    travel_per_rad = sec.positive("release_travel_per_rad")
+    lever = sec.positive("force_sensor_lever")
+    theta_max = sec.positive("theta_max_rad")
+    sec.finish(ignore=("touch_point_theta_rad",))
+    for t in touch:
+        if t >= theta_max:
+            raise sec.error("touch_point_theta_rad", f"touch point {t} must lie below theta_max_rad = {theta_max}")
+    if L0 + L_slope * theta_max <= 0.0:
+        raise sec.error("lever_L_slope", f"L(theta_max) = {L0 + L_slope * theta_max} must stay > 0")
+    rbt = R_b * math.tan(alpha)
+    if abs(travel_per_rad - (rbt + L0 * R_a)) > 0.02 * travel_per_rad:
+        raise sec.error("release_travel_per_rad",
+                        f"{travel_per_rad} m/rad disagrees with R_b tan(alpha) + L0 R_a = "
+                        f"{rbt + L0 * R_a:.5f} m/rad by more than 2 %")
+    return PackCalibration("brdct", R_c, R_a, R_s, R_b, alpha, beta_min, beta_max, L0, L_slope,
+                           Fs0, k_s, k1, k3, (touch[0], touch[1]), travel_per_rad, rbt, lever,
+                           theta_max)
+
+
+def _pack_conventional(sec: Section) -> PackCalibration:
+    R_c = sec.positive("R_c_mm") * 1e-3
+    lever_ratio = sec.positive("lever_ratio")
+    Fs0 = sec.nonnegative("spring_preload_N")
+    k_s = sec.nonnegative("spring_rate_N_per_m")
+    k1 = sec.positive("cushion_k1_N_per_m")
+    k3 = sec.nonnegative("cushion_k3_N_per_m3")
+    touch = _number_list(sec, "touch_point_xp_m", length=2, positive=True)
+    xp_max = sec.positive("xp_max_m")
+    sensor_lever = sec.positive("force_sensor_lever")
+    sec.finish(ignore=("touch_point_xp_m",))
+    for t in touch:
+        if t >= xp_max:
+            raise sec.error("touch_point_xp_m", f"touch point {t} must lie below xp_max_m = {xp_max}")
+    nan = math.nan
+    return PackCalibration("conventional", R_c, nan, nan, nan, nan, nan, nan, 1.0, 0.0, Fs0, k_s,
+                           k1, k3, (touch[0], touch[1]), lever_ratio, 1.0,
+                           lever_ratio * sensor_lever, xp_max)
+
+
+def calibration_from_dict(data: dict[str, Any], source: str = "<calibration>") -> FirmwareCalibration:
+    """Validate a parsed calibration table; raises CalibrationError naming the field."""
+    try:
+        return _calibration_from_dict(data, source)
+    except CalibrationError:
+        raise
+    except ParamError as exc:
+        raise CalibrationError(str(exc)) from None
+
+
+def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibration:
+    top = Section(data, source, "")
+    variant = top.choice("variant", VARIANTS)
+    top.finish()
+
+    pack_sec = Section(data, source, "pack")
+    pack = _pack_brdct(pack_sec) if variant == "brdct" else _pack_conventional(pack_sec)
+
+    s = Section(data, source, "encoder")
+    encoder = EncoderCalibration(s.integer("pulses_per_rev", minimum=1), s.integer("quadrature", minimum=1, maximum=4))
+    s.finish()
+
+    s = Section(data, source, "actuator")
+    actuator = ActuatorCalibration(
+        s.positive("screw_lead_m"), s.positive("screw_efficiency", maximum=1.0),
+        s.positive("torque_constant_Nm_per_A"), s.positive("motor_inertia_kgm2"),
+        s.nonnegative("coulomb_friction_N"), s.nonnegative("viscous_friction_Ns_per_m"),
+        s.positive("current_loop_tau_s"), s.positive("current_limit_A", maximum=25.0),
+        s.positive("travel_max_m"))
+    s.finish()
+
+    s = Section(data, source, "friction_model")
+    mu_lo = s.positive("mu_design_min", maximum=1.0)
+    mu_hi = s.positive("mu_design_max", maximum=1.0)
+    mu_model = s.positive("mu_model", maximum=1.0)
+    xs = _number_list(s, "mu_table_x_r_m")
+    mus = _number_list(s, "mu_table_mu", positive=True)
+    s.finish(ignore=("mu_table_x_r_m", "mu_table_mu"))
+    if mu_hi < mu_lo:
+        raise s.error("mu_design_max", f"must be >= mu_design_min = {mu_lo}, got {mu_hi}")
+    if len(xs) != len(mus):
+        raise s.error("mu_table_mu", f"has {len(mus)} elements but mu_table_x_r_m has {len(xs)}")
+    for i in range(1, len(xs)):
+        if xs[i] <= xs[i - 1]:
+            raise s.error("mu_table_x_r_m", f"breakpoints must increase strictly, element {i} = {xs[i]} <= {xs[i - 1]}")
+    for i, m in enumerate(mus):
+        if m >= 1.0:
+            raise s.error("mu_table_mu", f"element {i} = {m} is not a dry-clutch friction coefficient (< 1)")
+    if variant == "brdct":
+        # constraint 1 (sec 2.1): tan(alpha) > mu R_c / R_b for every mu up to the design maximum
+        limit = pack.R_b * math.tan(pack.alpha) / pack.R_c
+        if mu_hi >= limit:
+            raise CalibrationError(
+                f"{source}: [pack].alpha_deg: {math.degrees(pack.alpha):.3f} deg violates the "
+                f"self-locking constraint 1 tan(alpha) > mu_design_max R_c/R_b "
+                f"(self-locks for mu >= {limit:.4f}, mu_design_max = {mu_hi})")
+    friction = FrictionModelCalibration(mu_lo, mu_hi, mu_model, xs, mus)
+
+    s = Section(data, source, "observer")
+    observer = ObserverCalibration(s.positive("N_min_N"), s.positive("velocity_filter_tau_s"))
+    s.finish()
+
+    s = Section(data, source, "control")
+    control = ControlCalibration(
+        s.nonnegative("force_kp"), s.nonnegative("force_ki_per_s"), s.nonnegative("force_integral_limit_N"),
+        s.nonnegative("damping_Ns_per_m"), s.positive("torque_force_gain_N_per_Nm"),
+        s.nonnegative("torque_ki_N_per_Nm_s"), s.nonnegative("torque_integral_limit_N"),
+        s.positive("torque_integral_band_Nm"),
+        s.positive("position_kp_N_per_m"), s.nonnegative("position_kd_Ns_per_m"),
+        s.nonnegative("position_ki_N_per_m_s"), s.nonnegative("position_integral_limit_N"),
+        _boolean(s, "friction_feedforward"), s.positive("friction_ff_speed_m_per_s"),
+        s.positive("torque_rate_Nm_per_s"), s.positive("force_rate_N_per_s"),
+        s.positive("approach_speed_m_per_s"), s.positive("approach_decel_m_per_s2"),
+        s.positive("creep_speed_m_per_s"), s.nonnegative("kiss_band_m"), s.nonnegative("standby_gap_m"),
+        s.nonnegative("torque_zero_Nm"), s.positive("open_current_A"), s.nonnegative("open_hold_current_A"),
+        s.nonnegative("open_soft_zone_m"), s.nonnegative("open_damping_Ns_per_m"),
+        s.nonnegative("open_margin_m"), s.nonnegative("open_confirm_s"), s.positive("hold_closed_force_N"))
+    s.finish(ignore=("friction_feedforward",))
+    if control.open_current_A > actuator.current_limit_A:
+        raise s.error("open_current_A", f"{control.open_current_A} A exceeds [actuator].current_limit_A")
+    if variant == "brdct":
+        k_max = pack.R_b * math.tan(pack.alpha) + pack.R_a * max(
+            pack.lever_L0, pack.lever_L0 + pack.lever_L_slope * pack.q_max)
+        k_min = pack.R_b * math.tan(pack.alpha) + pack.R_a * min(
+            pack.lever_L0, pack.lever_L0 + pack.lever_L_slope * pack.q_max)
+        del k_max
+        if control.torque_force_gain_N_per_Nm <= 1.0 / k_min:
+            raise s.error("torque_force_gain_N_per_Nm",
+                          f"{control.torque_force_gain_N_per_Nm} N/Nm must exceed 1/(R_b tan(alpha) + L R_a) "
+                          f"= {1.0 / k_min:.3f} N/Nm, else the eq-15 torque loop has positive feedback")
+
+    s = Section(data, source, "disturbance_observer")
+    dob = DisturbanceObserverCalibration(
+        _boolean(s, "enabled"), s.positive("filter_tau_s"), s.positive("forgetting_tau_s"),
+        s.positive("sign_speed_m_per_s"), s.nonnegative("min_speed_m_per_s"),
+        s.nonnegative("min_force_N"), s.positive("e_max", maximum=0.9))
+    s.finish(ignore=("enabled",))
+
+    for name in data:
+        if name not in ("variant", "pack", "encoder", "actuator", "friction_model", "observer",
+                        "control", "disturbance_observer"):
+            raise CalibrationError(f"{source}: [{name}]: unknown section")
+
+    return FirmwareCalibration(source, variant, pack, encoder, actuator, friction, observer,
+                               control, dob)
+
+
+def load_calibration(path: str | Path) -> FirmwareCalibration:
+    """Load and validate a firmware calibration TOML file."""
+    try:
+        data = load_toml(path)
+    except ParamError as exc:
+        raise CalibrationError(str(exc)) from None
+    return calibration_from_dict(data, str(path))
+
+
+def default_calibration_path(variant: str) -> Path:
+    """``params/firmware_<variant>.toml`` of this repository."""
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    return Path(__file__).resolve().parent.parent / "params" / f"firmware_{variant}.toml"
