@@ -114,6 +114,11 @@ def _attribute(specifics, name: str):
     return value
 
 
+def database_attribute(db, name: str):
+    """Database-level DBC attribute ``name`` (default applied), or None."""
+    return _attribute(db.dbc, name)
+
+
 def message_attribute(message, name: str):
     """DBC attribute ``name`` of a cantools Message (default applied), or None."""
     return _attribute(message.dbc, name)

@@ -44,7 +44,7 @@ import argparse
 import math
 from dataclasses import dataclass
 
-from brdct_common.dbc import bus_bitrates, load_database, message_timing, _attribute
+from brdct_common.dbc import bus_bitrates, database_attribute, load_database, message_timing
 
 CLASSIC_MAX_PAYLOAD = 8
 
@@ -115,7 +115,7 @@ class BusLoadResult:
 def busload(db) -> BusLoadResult:
     """Worst-case bus load of every periodic message of ``db`` at the DBC bit rates."""
     nominal_bps, data_bps, is_fd = bus_bitrates(db)
-    limit_pct = _attribute(db.dbc, "BrdctBusLoadLimitPct") or 100
+    limit_pct = database_attribute(db, "BrdctBusLoadLimitPct") or 100
     rows = []
     for message in db.messages:
         timing = message_timing(message)
