@@ -79,10 +79,15 @@ class RxMonitor:
     RxState in DBC order; by_id: frame_id -> RxState.
     """
 
-    def __init__(self, codebook: Codebook, node: str | None = None):
+    def __init__(self, codebook: Codebook, node: str | None = None, include_lockstep: bool = True):
+        """Supervise ``node``'s rx messages; ``include_lockstep=False`` leaves the lockstep
+        clock frames out (a caller that routes them elsewhere then gets unknown_id for them
+        only if it passes them in, and check_timeouts() does not count them as invalid)."""
         node = codebook.node if node is None else node
         self.node = node
         rx = codebook.rx if node == codebook.node else codebook.rx_for(node)
+        if not include_lockstep:
+            rx = [c for c in rx if not c.lockstep_only]
         self.states = [RxState(c, i) for i, c in enumerate(rx)]
         self.by_id = {s.codec.frame_id: s for s in self.states}
         self._by_name = {s.name: s for s in self.states}

@@ -246,6 +246,9 @@ def test_counter_gap_repeat_and_out_of_order():
     assert (state.lost, state.repeated, state.out_of_order, state.accepted) == (2, 1, 1, 4)
     assert monitor.process(_frame(0x100, bytes(16)), 1e-3) is None  # TCU's own frame id
     assert monitor.unknown_id == 1 and state.accepted == 4
+    no_lockstep = RxMonitor(Codebook(DB, "TCU"), "TCU", include_lockstep=False)
+    assert [s.name for s in no_lockstep.states] == RX_NAMES[1:]
+    assert no_lockstep.check_timeouts(0.0) == 4
 
 
 def test_counter_window_boundaries():
