@@ -398,12 +398,24 @@ class ClutchActuatorController:
             obs = self.observer
             q = obs.theta_br
             k_arm = m.force_arm(q)
+            t_hat = obs.T_mufree
+            band = g.torque_integral_band_Nm
+            if self.saturated:
+                # reference anti-windup: while the current limit holds the actuator, the torque
+                # reference may not run further away from what the pack delivers
+                if t_ref > t_hat + band and t_ref > 0.0:
+                    t_ref = t_hat + band
+                elif t_ref < t_hat - band and t_ref < 0.0:
+                    t_ref = t_hat - band
+                self.torque_ref = t_ref
+            # loop error on the torque magnitude: more actuator force gives more |T_c| in both
+            # slip directions (eq 8 / eq 12), so the sign of the feedback follows the torque sign
+            e_t = t_ref - t_hat if t_ref >= 0.0 else t_hat - t_ref
             # inverse eq 15 at the measured theta_BR: F_a that holds t_ref here (feed-forward)
             f_star = (m.rb_tan * obs.N + obs.F_s * m.spring_arm(q) - t_ref) / k_arm
-            e_t = t_ref - obs.T_mufree
             # integrate only near the reference: the large entry error is the P path's job
             # (integrating it winds the integrator up into an overshoot)
-            di = g.torque_ki_N_per_Nm_s * e_t * dt if -g.torque_integral_band_Nm < e_t < g.torque_integral_band_Nm else 0.0
+            di = g.torque_ki_N_per_Nm_s * e_t * dt if -band < e_t < band else 0.0
             self.torque_int += di
             lim = g.torque_integral_limit_N
             if self.torque_int > lim:
