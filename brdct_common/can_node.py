@@ -35,7 +35,7 @@ class CanNode:
         self.node = node
         self.db = db if db is not None else load_database()
         self.codebook = Codebook(self.db, node)
-        self.rx = RxMonitor(self.codebook, node)
+        self.rx = RxMonitor(self.codebook, node, include_lockstep=False)
         self.recorder = recorder
         self.tx_filter = None
         self.rx_filter = None
@@ -50,6 +50,7 @@ class CanNode:
         self.tx_errors = 0
         self.rx_frames = 0
         self.last_tx_error = ""
+        self.virtual_time = False      # lockstep: stamp received frames with the virtual time
 
     def codec(self, name: str) -> MessageCodec:
         return self.codebook[name]
@@ -97,6 +98,8 @@ class CanNode:
     # ------------------------------------------------------------------------------------
     def _handle(self, msg: can.Message, now_s: float) -> None:
         self.rx_frames += 1
+        if self.virtual_time:
+            msg.timestamp = now_s
         fid = msg.arbitration_id
         if fid == self.plant_tick_id:
             if self._plant_tick.decode(msg.data, msg.dlc) == 0:

@@ -82,6 +82,7 @@ def main(argv=None) -> int:
         formats = tuple(f.strip() for f in args.record.split(",") if f.strip())
         recorder = CanRecorder(out, basename="can", formats=formats)
     node = CanNode(bus, "BENCH", recorder=recorder)
+    node.virtual_time = args.clock == "lockstep"
     max_ticks = int(args.max_seconds / params.integration.tick_s) if args.max_seconds else None
     proc = PlantProcess(Bench(params), scenario, node,
                         PlantConfig(clock=args.clock, out_dir=out, max_ticks=max_ticks))

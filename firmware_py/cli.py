@@ -1,0 +1,98 @@
+"""``brdct firmware`` / ``python -m firmware_py``: run the TCU firmware on a CAN bus."""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+
+from brdct_common.paramfile import ParamError
+from brdct_common.transport import BUS_KINDS, BusOpenError, open_bus
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_STRATEGY = REPO / "params" / "firmware_strategy.toml"
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="brdct firmware", description=__doc__)
+    ap.add_argument("--bus", default="auto", choices=BUS_KINDS)
+    ap.add_argument("--channel", default=None)
+    ap.add_argument("--clock", default="lockstep", choices=("lockstep", "realtime"))
+    ap.add_argument("--variant", default="brdct", choices=("brdct", "conventional"))
+    ap.add_argument("--calibration", default=None, help="firmware calibration file (default per variant)")
+    ap.add_argument("--strategy", default=str(DEFAULT_STRATEGY), help="shift strategy file")
+    ap.add_argument("--coefficients", default=None, help="generated H-inf coefficients (JSON)")
+    ap.add_argument("--out", default=None, help="directory for signals, events and summary")
+    ap.add_argument("--realtime-setup", action="store_true",
+                    help="try SCHED_FIFO, CPU affinity, mlockall, frozen GC (reports what it could set)")
+    ap.add_argument("--cpu", type=int, action="append", default=None, help="CPU for affinity (repeatable)")
+    ap.add_argument("--priority", type=int, default=50)
+    return ap
+
+
+def build_application(variant: str, node, calibration=None, strategy=None, coefficients=None):
+    """Load calibration, strategy and H-inf coefficients and build the application (start-up)."""
+    from .application import TcuApplication
+    from .calibration import default_calibration_path, load_calibration
+    from .shift_controller import load_hinf_coefficients
+    from .strategy import load_strategy
+    cal = load_calibration(calibration or default_calibration_path(variant))
+    if cal.variant != variant:
+        raise ParamError(f"{cal.source}: calibration is for variant {cal.variant!r}, not {variant!r}")
+    strat = load_strategy(strategy or DEFAULT_STRATEGY)
+    coeffs = load_hinf_coefficients(coefficients) if coefficients else load_hinf_coefficients()
+    return TcuApplication(cal, strat, coeffs, node.codebook, node.rx)
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from brdct_common.can_node import CanNode
+    from .process import FirmwareConfig, TcuProcess
+
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            print(f"brdct firmware: cannot write output directory {out}: {exc.strerror}", file=sys.stderr)
+            return 2
+    try:
+        bus = open_bus(args.bus, args.channel)
+    except BusOpenError as exc:
+        print(f"brdct firmware: {exc}", file=sys.stderr)
+        return 3
+    node = CanNode(bus, "TCU")
+    node.virtual_time = args.clock == "lockstep"
+    try:
+        app = build_application(args.variant, node, args.calibration, args.strategy, args.coefficients)
+    except (ParamError, ValueError, OSError) as exc:
+        print(f"brdct firmware: {exc}", file=sys.stderr)
+        node.close()
+        return 2
+    signal.signal(signal.SIGTERM, _terminate)
+    proc = TcuProcess(app, node, FirmwareConfig(clock=args.clock, out_dir=out))
+    if args.realtime_setup:
+        from brdct_common.realtime import configure_realtime
+        rep = configure_realtime(priority=args.priority, cpus=args.cpu)
+        proc.realtime_report = rep
+        app.rt_flags = rep.flags
+        for line in rep.lines():
+            print(f"brdct firmware: realtime: {line}", file=sys.stderr)
+    try:
+        summary = proc.run()
+    finally:
+        node.close()
+    print("brdct firmware: " + json.dumps({k: summary.get(k) for k in (
+        "ticks", "final_phase", "final_gear", "shift_count", "error", "end_reason")}), file=sys.stderr)
+    d = summary["deadline"]
+    print(f"brdct firmware: deadline: {d}", file=sys.stderr)
+    return 0 if summary["error"] is None else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

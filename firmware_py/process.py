@@ -1,0 +1,206 @@
+"""The firmware process loop: the TCU node on the bus, ticking every 0.5 ms.
+
+Real time: ``RealTimeClock`` deadlines, drain the bus, tick, send; lateness and compute time go
+into the deadline monitor (histograms, overruns; TCU_DIAG and the exit summary).
+Lockstep: the tick is the plant's LOCKSTEP_PLANT_TICK; after sending this tick's frames the
+firmware answers LOCKSTEP_TCU_DONE. Same application code in both.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from brdct_common.can_node import CanNode, LockstepTimeout
+from brdct_common.clock import DeadlineMonitor, RealTimeClock
+from brdct_common.recording import SignalRecorder
+
+from .application import TcuApplication
+from .phases import Phase
+
+SIGNAL_COLUMNS = ("time_s", "phase", "gear", "target_gear", "role1", "role2", "ps_role", "fault",
+                  "T1_est", "T2_est", "T1_mufree", "T2_mufree", "T1_conv", "T2_conv", "mu1", "mu2",
+                  "F1_used", "F2_used", "T_on_target", "T_off_target", "ref_slip", "ref_Td", "Td_est",
+                  "T_ps_cmd", "ps_mode", "i1_cmd", "i2_cmd", "hinf_T_ps", "hinf_T_c2", "w_ps", "w_c1",
+                  "w_c2", "compute_us")
+
+
+@dataclass
+class FirmwareConfig:
+    clock: str = "lockstep"
+    out_dir: Path | None = None
+    lockstep_timeout_s: float = 30.0
+    idle_exit_s: float = 5.0          # real time: exit when the bus has been silent this long
+    record_signals: bool = True
+
+
+class TcuProcess:
+    def __init__(self, app: TcuApplication, node: CanNode, cfg: FirmwareConfig):
+        self.app = app
+        self.node = node
+        self.cfg = cfg
+        self.monitor = DeadlineMonitor(app.dt)
+        self.events: list = []
+        self.signals = None
+        if cfg.out_dir is not None and cfg.record_signals:
+            self.signals = SignalRecorder(Path(cfg.out_dir) / "firmware_signals.csv", SIGNAL_COLUMNS)
+        cb = node.codebook
+        self.c_cmd = cb["TCU_ACTUATOR_CMD"]
+        self.c_status = cb["TCU_STATUS"]
+        self.c_gear = cb["TCU_GEAR_CMD"]
+        self.c_diag = cb["TCU_DIAG"]
+        self._last_phase = -1
+        self._last_fault = 0
+        self.realtime_report = None
+
+    def _send(self, t: float, tick: int) -> None:
+        node = self.node
+        node.send(self.c_cmd, t)
+        node.send(self.c_status, t)
+        if tick % 20 == 0:
+            node.send(self.c_gear, t)
+            self.app.write_diag()
+            node.send(self.c_diag, t)
+
+    def _log(self, t: float, compute_s: float) -> None:
+        a = self.app
+        p = a.pout
+        if p.phase != self._last_phase:
+            self.events.append({"t": round(t, 5), "tick": a.ticks, "event": "phase",
+                                "phase": Phase(p.phase).name, "gear": p.gear,
+                                "abort_reason": p.last_abort_reason})
+            self._last_phase = p.phase
+        if a.pin.fault_code != self._last_fault:
+            self.events.append({"t": round(t, 5), "tick": a.ticks, "event": "fault",
+                                "code": a.pin.fault_code, "flags": a.faults.flags})
+            self._last_fault = a.pin.fault_code
+        if self.signals is None:
+            return
+        row = self.signals.row
+        row[0] = t
+        row[1] = p.phase
+        row[2] = p.gear
+        row[3] = p.target_gear
+        row[4] = p.clutch1_role
+        row[5] = p.clutch2_role
+        row[6] = p.ps_role
+        row[7] = a.pin.fault_code
+        row[8] = a.T1_est
+        row[9] = a.T2_est
+        row[10] = a.obs1.T_mufree
+        row[11] = a.obs2.T_mufree
+        row[12] = a.obs1.T_conv
+        row[13] = a.obs2.T_conv
+        row[14] = a.obs1.mu_est
+        row[15] = a.obs2.mu_est
+        row[16] = a.f1_used
+        row[17] = a.f2_used
+        row[18] = a.T_on_target
+        row[19] = a.T_off_target
+        row[20] = a.ref_slip
+        row[21] = a.ref_Td
+        row[22] = a.td_est.T_d
+        row[23] = a.T_ps_cmd
+        row[24] = a.ps_mode
+        row[25] = a.i1_cmd
+        row[26] = a.i2_cmd
+        row[27] = a.hinf.T_ps_cmd
+        row[28] = a.hinf.T_c2_cmd
+        row[29] = a.pin.w_ps
+        row[30] = a.pin.w_c1
+        row[31] = a.pin.w_c2
+        row[32] = compute_s * 1e6
+        self.signals.append(row)
+
+    def _one_tick(self, t: float, tick: int, lateness: float) -> None:
+        t0 = time.perf_counter()
+        self.node.rx.check_timeouts(t)
+        self.app.tick(t)
+        self._send(t, tick)
+        compute = time.perf_counter() - t0
+        self.monitor.record(compute, lateness)
+        a = self.app
+        a.overruns = self.monitor.overruns
+        if compute > a.compute_max_s:
+            a.compute_max_s = compute
+        if lateness > a.lateness_max_s:
+            a.lateness_max_s = lateness
+        self._log(t, compute)
+
+    def run(self) -> dict:
+        cfg = self.cfg
+        node = self.node
+        dt = self.app.dt
+        error = None
+        end_reason = ""
+        ticks = 0
+        t_wall0 = time.monotonic()
+        try:
+            if cfg.clock == "lockstep":
+                expected = 0
+                while True:
+                    node.wait_plant_tick(expected, expected * dt, cfg.lockstep_timeout_s)
+                    if node.stop_requested:
+                        end_reason = "plant requested stop"
+                        break
+                    tick = node.last_plant_tick
+                    t = tick * dt
+                    self._one_tick(t, tick, 0.0)
+                    node.send_tcu_done(tick, t)
+                    expected = tick + 1
+                    ticks += 1
+            else:
+                clock = RealTimeClock(dt)
+                last_rx = time.monotonic()
+                seen = False
+                while True:
+                    lateness = clock.wait()
+                    t = clock.now()
+                    if node.drain(t) > 0:
+                        last_rx = time.monotonic()
+                        seen = True
+                    if node.stop_requested:
+                        end_reason = "plant requested stop"
+                        break
+                    if time.monotonic() - last_rx > cfg.idle_exit_s and (seen or ticks * dt > 30.0):
+                        end_reason = f"bus silent for {cfg.idle_exit_s} s"
+                        break
+                    self._one_tick(t, clock.tick, lateness)
+                    ticks += 1
+        except LockstepTimeout as exc:
+            error = str(exc)
+        except KeyboardInterrupt as exc:
+            error = f"interrupted ({exc})"
+        finally:
+            if self.signals is not None:
+                self.signals.close()
+            self._write_summary(ticks, error, end_reason, time.monotonic() - t_wall0)
+        return self.summary
+
+    def _write_summary(self, ticks: int, error, end_reason: str, wall: float) -> None:
+        a = self.app
+        rx = self.node.rx
+        self.summary = {
+            "variant": a.variant, "clock": self.cfg.clock, "ticks": ticks, "wall_time_s": wall,
+            "end_reason": end_reason, "error": error,
+            "final_phase": Phase(a.pout.phase).name, "final_gear": a.pout.gear,
+            "shift_count": a.pout.shift_count, "abort_count": a.pout.abort_count,
+            "fault_code": a.pin.fault_code,
+            "deadline": self.monitor.summary(),
+            "rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,
+                   "out_of_order": rx.out_of_order, "crc_error": rx.crc_error,
+                   "bad_length": rx.bad_length, "out_of_range": rx.out_of_range,
+                   "unknown_id": rx.unknown_id, "stale": rx.stale},
+            "tx": {"frames": self.node.tx_frames, "errors": self.node.tx_errors,
+                   "last_error": self.node.last_tx_error},
+            "codec_clamps": {c.name: c.clamp_count for c in self.node.codebook.tx if c.clamp_count},
+            "realtime": self.realtime_report.lines() if self.realtime_report is not None else [],
+            "events": self.events,
+        }
+        if self.cfg.out_dir is not None:
+            out = Path(self.cfg.out_dir)
+            (out / "firmware_summary.json").write_text(json.dumps(self.summary, indent=2, default=str))
+            with (out / "firmware_events.jsonl").open("w") as fh:
+                for ev in self.events:
+                    fh.write(json.dumps(ev) + "\n")

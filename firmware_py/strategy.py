@@ -1,0 +1,84 @@
+"""Shift strategy calibration: drivetrain nominal model, launch, torque-phase and inertia-phase
+settings, experiment limits. Read from the ``[drivetrain]``, ``[shift]`` and ``[experiment]``
+sections of the firmware calibration file (params/firmware_<variant>.toml), validated with
+errors naming the field. The plant's parameter file is never read by the firmware.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from brdct_common.paramfile import Section, load_toml
+
+
+@dataclass(frozen=True)
+class ShiftStrategy:
+    # drivetrain nominal (eqs 17-27)
+    J_ps: float                 # kg m^2
+    J_c1: float
+    J_c2: float
+    J_d: float
+    i1: float                   # r1 * rf1
+    i2: float                   # r2 * rf2
+    k_d: float                  # Nm/rad
+    c_d: float                  # Nm s/rad
+    J_v: float                  # kg m^2 at the wheel
+    # launch
+    launch_torque_ramp_s: float
+    launch_torque_margin: float     # clutch torque target = margin * driver torque
+    # torque phase
+    torque_phase_ramp_s: float
+    # inertia phase
+    inertia_phase_duration_s: float
+    open_loop_ip_margin: float      # without H-inf: on-coming torque = (1 + margin) * driver torque
+    lockup_torque_margin: float
+    # experiments (launch forward / backward, sec 3.3.1/3.3.2)
+    experiment_force_max_forward_N: float
+    experiment_force_max_backward_N: float
+    # fault detection
+    force_plausible_max_N: float
+    encoder_plausible_min_count: int
+    encoder_plausible_max_count: int
+    speed_plausible_max_rad_s: float
+    fault_debounce_s: float
+
+    @property
+    def J_out(self) -> float:
+        """Eq 26 at drive-shaft speed: i2^2 J_c2 + i1^2 J_c1 + J_d."""
+        return self.i2 ** 2 * self.J_c2 + self.i1 ** 2 * self.J_c1 + self.J_d
+
+
+def load_strategy(path: str | Path) -> ShiftStrategy:
+    data = load_toml(path)
+    src = str(path)
+    d = Section(data, src, "drivetrain")
+    m = d.positive("vehicle_mass_kg")
+    rw = d.positive("wheel_radius_m")
+    jw = d.nonnegative("J_wheels_kgm2")
+    dt = dict(J_ps=d.positive("J_ps_kgm2"), J_c1=d.positive("J_c1_kgm2"), J_c2=d.positive("J_c2_kgm2"),
+              J_d=d.positive("J_d_kgm2"), i1=d.positive("r1") * d.positive("rf1"),
+              i2=d.positive("r2") * d.positive("rf2"), k_d=d.positive("k_d_Nm_per_rad"),
+              c_d=d.nonnegative("c_d_Nms_per_rad"), J_v=m * rw * rw + jw)
+    d.finish()
+    if dt["i1"] <= dt["i2"]:
+        raise d.error("r1", "gear 1 must have the larger overall ratio (r1*rf1 > r2*rf2)")
+    s = Section(data, src, "shift")
+    sh = dict(launch_torque_ramp_s=s.positive("launch_torque_ramp_s"),
+              launch_torque_margin=s.number("launch_torque_margin", minimum=1.0, maximum=3.0),
+              torque_phase_ramp_s=s.positive("torque_phase_ramp_s", maximum=0.9),
+              inertia_phase_duration_s=s.positive("inertia_phase_duration_s", maximum=1.4),
+              open_loop_ip_margin=s.number("open_loop_ip_margin", minimum=0.0, maximum=2.0),
+              lockup_torque_margin=s.number("lockup_torque_margin", minimum=1.0, maximum=5.0))
+    s.finish()
+    e = Section(data, src, "experiment")
+    ex = dict(experiment_force_max_forward_N=e.positive("force_max_forward_N", maximum=2000.0),
+              experiment_force_max_backward_N=e.positive("force_max_backward_N", maximum=2000.0))
+    e.finish()
+    f = Section(data, src, "fault_detection")
+    fd = dict(force_plausible_max_N=f.positive("force_plausible_max_N"),
+              encoder_plausible_min_count=f.integer("encoder_plausible_min_count"),
+              encoder_plausible_max_count=f.integer("encoder_plausible_max_count", minimum=1),
+              speed_plausible_max_rad_s=f.positive("speed_plausible_max_rad_s"),
+              fault_debounce_s=f.positive("fault_debounce_s", maximum=1.0))
+    f.finish()
+    return ShiftStrategy(**dt, **sh, **ex, **fd)

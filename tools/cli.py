@@ -1,0 +1,48 @@
+"""``brdct``: the project's command line (bench, plant, firmware, design and analysis tools)."""
+from __future__ import annotations
+
+import importlib
+import sys
+
+COMMANDS = {
+    "bench": ("tools.bench_launcher", "run a scenario: plant and firmware as two processes over CAN"),
+    "plant": ("plant_sim.cli", "run the bench plant process"),
+    "firmware": ("firmware_py.cli", "run the TCU firmware process"),
+    "busload": ("tools.busload", "worst-case CAN bus load from the DBC"),
+    "hinf": ("tools.hinf", "synthesise the H-inf loop-shaping shift controller"),
+    "design": ("tools.design_map", "design-constraint map of Fig 7"),
+    "report": ("tools.report", "write the report of a bench output directory"),
+    "demo": ("tools.demo", "the demo: up-shift and tie-up comparison on both benches"),
+    "experiments": ("tools.experiments", "run the paper's experiments and print the side-by-side tables"),
+    "sweep": ("tools.sweep", "Monte-Carlo sweep of tie-up / up-shift scenarios"),
+    "faults": ("tools.fault_campaign", "fault campaign table"),
+}
+
+
+def usage() -> str:
+    lines = ["usage: brdct COMMAND [options]", "", "commands:"]
+    lines += [f"  {name:<12} {help_}" for name, (_, help_) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(usage())
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"brdct: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module_name, _ = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        print(f"brdct {name}: not available in this build ({exc})", file=sys.stderr)
+        return 2
+    rc = module.main(rest)
+    return int(rc or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
