@@ -239,11 +239,12 @@ TRANSITIONS: tuple[tuple[Phase, str, Phase, str], ...] = (
     (_P.TORQUE_PHASE, "inputs_invalid", _P.FAULT_SAFE, "enter_fault_inputs"),
     (_P.TORQUE_PHASE, "driving_gear_lost", _P.FAULT_SAFE, "enter_fault_gear_lost"),
     (_P.TORQUE_PHASE, "target_lost_before_release", _P.ENGAGED, "abort_target_gear_lost"),
-    (_P.TORQUE_PHASE, "offgoing_torque_zero", _P.TORQUE_PHASE, "release_offgoing"),
     (_P.TORQUE_PHASE, "upshift_offgoing_open", _P.INERTIA_PHASE, "begin_inertia_phase"),
     (_P.TORQUE_PHASE, "downshift_offgoing_open", _P.LOCKUP, "begin_lockup"),
     (_P.TORQUE_PHASE, "timeout_offgoing_held", _P.ENGAGED, "abort_torque_phase_timeout"),
     (_P.TORQUE_PHASE, "timeout_offgoing_released", _P.FAULT_SAFE, "abort_torque_phase_released"),
+    # internal row last: an expired phase is aborted, not extended by a release in that tick
+    (_P.TORQUE_PHASE, "offgoing_torque_zero", _P.TORQUE_PHASE, "release_offgoing"),
     # speed synchronisation (H-infinity, section 3.2.2)
     (_P.INERTIA_PHASE, "fault_present", _P.FAULT_SAFE, "enter_fault_code"),
     (_P.INERTIA_PHASE, "inputs_invalid", _P.FAULT_SAFE, "enter_fault_inputs"),

@@ -788,3 +788,19 @@ def test_step_is_allocation_free_through_every_phase():
     # live objects swapped in place (10 visit counters > 256, the latest floats and counters)
     # account for a few blocks; any per-tick allocation kept alive would show >= n_meas blocks
     assert blocks1 - blocks0 < 32, (blocks0, blocks1)
+
+
+def test_zero_crossing_in_the_expiry_tick_does_not_extend_the_torque_phase():
+    """Regression (found by the property test): if the off-going torque crosses zero in the very
+    tick the torque phase reaches its limit, the phase is aborted (ENGAGED(old), off-going never
+    released) instead of releasing and outliving its limit by a tick."""
+    r = to_torque_phase_up(Rig())
+    t_entry = r.t
+    while r.t + DT - t_entry < 1.0 - 1e-12:
+        r.tick()
+    assert r.o.phase == Phase.TORQUE_PHASE and r.o.clutch1_role == ClutchRole.TORQUE_RAMP_DOWN
+    r.i.T_c1_est = 0.0
+    r.tick()
+    assert (r.o.phase, r.o.gear, r.o.last_abort_reason) == (
+        Phase.ENGAGED, 1, AbortReason.TORQUE_PHASE_TIMEOUT)
+    assert r.o.phase_time_s == 0.0
