@@ -293,7 +293,12 @@ class ClutchActuatorController:
 
     # --- per tick -----------------------------------------------------------------------
     def step(self, encoder_count: int, force_N: float, dt_s: float) -> float:
-        """One control tick; returns the motor current command [A] (clamped to the current limit)."""
+        """One control tick; returns the motor current command [A] (clamped to the current limit).
+
+        ``encoder_count``: actuator motor encoder (DBC Cn_EncoderCount); ``force_N``: force sensor
+        (DBC Cn_ActuatorForce). With an external observer (constructor ``observer=``) the force
+        the observer was last updated with is used and ``force_N`` is ignored; with an owned
+        observer it is updated here (after the optional disturbance observer)."""
         m = self.maps
         g = self.g
         x = encoder_count * m.travel_per_count

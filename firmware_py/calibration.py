@@ -348,11 +348,8 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
     if control.open_current_A > actuator.current_limit_A:
         raise s.error("open_current_A", f"{control.open_current_A} A exceeds [actuator].current_limit_A")
     if variant == "brdct":
-        k_max = pack.R_b * math.tan(pack.alpha) + pack.R_a * max(
-            pack.lever_L0, pack.lever_L0 + pack.lever_L_slope * pack.q_max)
         k_min = pack.R_b * math.tan(pack.alpha) + pack.R_a * min(
             pack.lever_L0, pack.lever_L0 + pack.lever_L_slope * pack.q_max)
-        del k_max
         if control.torque_force_gain_N_per_Nm <= 1.0 / k_min:
             raise s.error("torque_force_gain_N_per_Nm",
                           f"{control.torque_force_gain_N_per_Nm} N/Nm must exceed 1/(R_b tan(alpha) + L R_a) "
