@@ -81,6 +81,8 @@ class PlantProcess:
         self.ix_fw = [ifw(n) for n in ("Phase", "Gear", "TargetGear", "FaultCode", "C1_TorqueEstMuFree",
                                        "C2_TorqueEstMuFree", "C1_TorqueEstConv", "C2_TorqueEstConv",
                                        "C1_MuEst", "C2_MuEst")]
+        self._t_c0 = 0.0
+        self.t_wall0 = 0.0
         self.truth = None
         self._row = [0.0] * len(TRUTH_COLUMNS)
         if config.out_dir is not None and config.record_truth:
@@ -218,45 +220,54 @@ class PlantProcess:
         self.truth.append(r)
 
     # ------------------------------------------------------------------------------------
+    def begin_tick(self, tick: int) -> bool:
+        """First half of a tick: sample sensors, send this tick's frames. Returns True when the
+        scenario has finished (the caller then stops after announcing it)."""
+        t = self.bench.t
+        if self.cfg.max_ticks is not None and tick >= self.cfg.max_ticks:
+            self.scenario.finish(t, False, f"max ticks {self.cfg.max_ticks} reached")
+        self._t_c0 = time.perf_counter()
+        self.sensors.sample(self.bench)
+        self._send_periodic(tick, t)
+        return self.scenario.finished
+
+    def end_tick(self, tick: int, lateness_s: float = 0.0) -> None:
+        """Second half: take the firmware's commands and advance the physics by one tick."""
+        b = self.bench
+        t = b.t
+        self.node.rx.check_timeouts(t)
+        self._apply_commands()
+        self._check_gear_commands()
+        self._update_fw_view()
+        self.scenario.update(t, b, self.fw)
+        b.step()
+        self._record(t)
+        self.monitor.record(time.perf_counter() - self._t_c0, lateness_s)
+
     def run(self, progress=None) -> dict:
         """Run the scenario to its end; returns a summary dict. Always flushes recordings."""
         lockstep = self.cfg.clock == "lockstep"
         clock = LockstepClock(self.bench.tick_s) if lockstep else RealTimeClock(self.bench.tick_s)
         node = self.node
         b = self.bench
-        self.scenario.start(b)
-        self.mode = PLANT_RUNNING
+        self.start()
         t_wall0 = time.monotonic()
         tick = 0
         error = None
         try:
             while True:
                 t = b.t
-                if self.cfg.max_ticks is not None and tick >= self.cfg.max_ticks:
-                    self.scenario.finish(t, False, f"max ticks {self.cfg.max_ticks} reached")
-                t_c0 = time.perf_counter()
-                self.sensors.sample(b)
-                self._send_periodic(tick, t)
-                stop = self.scenario.finished
-                if lockstep:
+                stop = self.begin_tick(tick)
+                if lockstep or stop:          # lockstep frames never load the real-time bus
                     node.send_plant_tick(tick, t, stop)
-                    if stop:
-                        break
+                if stop:
+                    break
+                if lockstep:
                     node.wait_tcu_done(tick, t, self.cfg.startup_timeout_s if tick == 0
                                        else self.cfg.lockstep_timeout_s)
                 else:
-                    if stop:
-                        node.send_plant_tick(tick, t, True)   # tells the firmware to end too
-                        break
                     node.drain(t)
-                node.rx.check_timeouts(t)
-                self._apply_commands()
-                self._check_gear_commands()
-                self._update_fw_view()
-                self.scenario.update(t, b, self.fw)
-                b.step()
-                self._record(t)
-                self.monitor.record(time.perf_counter() - t_c0, 0.0 if lockstep else clock.last_lateness_s)
+                self.end_tick(tick, 0.0 if lockstep else clock.last_lateness_s)
                 tick += 1
                 if progress is not None and tick % 200 == 0:
                     progress(t, self.scenario)
@@ -269,8 +280,19 @@ class PlantProcess:
         finally:
             if self.truth is not None:
                 self.truth.close()
+        return self.finish(tick, error, time.monotonic() - t_wall0)
+
+    def start(self) -> None:
+        self.scenario.start(self.bench)
+        self.mode = PLANT_RUNNING
+
+    def finish(self, tick: int, error, wall: float) -> dict:
+        """Summary of the run (also written to plant_summary.json)."""
+        b = self.bench
+        node = self.node
+        if self.truth is not None:
+            self.truth.close()
         self.mode = PLANT_FINISHED if error is None else PLANT_FAULT
-        wall = time.monotonic() - t_wall0
         rx = node.rx
         summary = self.scenario.summary()
         summary.update({
