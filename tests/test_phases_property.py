@@ -151,6 +151,7 @@ class Checker:
         self.shift_t0 = None
         self.released_in_shift = False
         self.completed_shifts = 0
+        self.sync_since = None  # time since the on-coming slip is below sync_slip_rad_s
         self.phases_seen = set()
 
     def check(self, i: PhaseInputs, o: PhaseOutputs) -> None:
@@ -190,7 +191,26 @@ class Checker:
             assert o.phase_time_s < self.limit[ph] + EPS, (Phase(ph), o.phase_time_s)
         t = i.t_s
         if self.prev is not None:
-            (pph, pentries, pshifts, paborts, pr1, pr2, poff) = self.prev
+            (pph, pentries, pshifts, paborts, pr1, pr2, poff, pon) = self.prev
+            # 12. synchronisation: IP->LOCKUP, IP->TP (down-shift) and LOCKUP->ENGAGED only after
+            #     the on-coming slip stayed below sync_slip_rad_s for sync_dwell_s in that phase;
+            #     LAUNCH->LOCKUP only below the launch lock-up slip
+            if pon:
+                slip = i.w_ps - (i.w_c1 if pon == 1 else i.w_c2)
+                if abs(slip) < self.lim.sync_slip_rad_s:
+                    if self.sync_since is None:
+                        self.sync_since = t
+                else:
+                    self.sync_since = None
+            if (pph, ph) in ((Phase.INERTIA_PHASE, Phase.LOCKUP),
+                             (Phase.INERTIA_PHASE, Phase.TORQUE_PHASE),
+                             (Phase.LOCKUP, Phase.ENGAGED)):
+                assert self.sync_since is not None, (Phase(pph), Phase(ph), i.w_ps)
+                assert t - self.sync_since >= self.lim.sync_dwell_s - EPS
+            if (pph, ph) == (Phase.LAUNCH, Phase.LOCKUP):
+                assert abs(i.w_ps - i.w_c1) < self.lim.launch_lockup_slip_rad_s
+            if ph != pph:
+                self.sync_since = None
             # 6. counters are monotone
             assert o.shift_count >= pshifts and o.abort_count >= paborts
             if o.abort_count > paborts:
@@ -237,7 +257,8 @@ class Checker:
                         self.completed_shifts += 1
                     self.shift_t0 = None
                     self.released_in_shift = False
-        self.prev = (ph, o.phase_entry_count, o.shift_count, o.abort_count, r1, r2, o.offgoing)
+        self.prev = (ph, o.phase_entry_count, o.shift_count, o.abort_count, r1, r2, o.offgoing,
+                     o.oncoming)
 
 
 limits_strategy = st.builds(
