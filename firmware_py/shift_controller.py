@@ -1,25 +1,33 @@
 """Inertia-phase H-infinity loop-shaping shift controller: the runtime (paper sec 3.2.2).
 
 Runs the discrete controller K = W K_inf (eq 29) synthesised offline by tools/hinf.py and
-exported to firmware_py/generated/hinf_coefficients.json (schema "brdct-hinf/1"):
+exported to firmware_py/generated/hinf_coefficients.json (schema "brdct-hinf/1"), as the
+cascade it was designed as (identical to the single state space A, B, C, D in the file when
+no limit is active; tools/hinf.py checks this to 1e-9):
 
-    e[k]      = [slip_ref - slip, T_d_ref - T_d]            (rad/s, Nm)
-    du[k]     = C x[k] + D e[k]                             (Nm)
-    u[k]      = u_ff[k] + du[k],  u_sat[k] = clamp(u[k])    (T_ps, T_c2 in Nm)
-    x[k+1]    = A x[k] + B e[k] + L_aw (u_sat[k] - u[k])
+    e        = [slip_ref - slip, T_d_ref - T_d]                 (rad/s, Nm)
+    q        = K_inf_neg(e)          stable H-inf part (states x_k)
+    w_slip   = W_slip(q[0]),  w_Td = W_Td(q[1])   weights with the integrators (x_s, x_t)
+    T_c2_cmd = clamp(T_c2_ff + w_Td)
+    T_ps_cmd = clamp(T_ps_ff + w_slip + d12 (T_c2_cmd - T_c2_ff))  static decoupler W_dec
 
-Anti-windup: observer-form back-calculation (Astrom & Wittenmark; the conditioning technique
-of Hanus et al. is its special case L_aw = B D^-1, which needs an invertible, well-conditioned
-D - the Tustin D of this strictly proper K is tiny, so that case would have huge gains). L_aw
-is computed offline so that A - L_aw C is Schur: while a command is clamped the controller
-state follows the applied (saturated) command instead of integrating the error, and it stays
-bounded. Without saturation the term is exactly zero, so the linear design is unchanged.
+Saturation and anti-windup (why this way):
+* The decoupler acts on the clutch torque actually commanded (after its clamp), so a clamped
+  T_c2 does not leak the unrealised clutch demand into T_ps and disturb the slip.
+* Back-calculation on the weights, the parts that integrate: x+ = A x + B q + l (w_sat - w),
+  with w_sat the part of the clamped command that belongs to the channel. While clamped, the
+  channel's integrator mode tracks the applied command with time constant 1/(3 w_c) (gain l
+  placed offline), so it neither winds up nor loses its state; without saturation the term
+  is zero. K_inf is stable and never sees the limit. The conditioning technique (Hanus) was
+  not used because the drive-torque weight is strictly proper (no invertible D) and it would
+  fix the tracking time to the weight's zero (1/w_I = 0.16 s), too slow.
 
-Bumpless entry: at :meth:`HinfShiftController.enter` the references start at the measured
-values (e = 0), so the state is set to x0 = M_v (u_now - u_ff), the solution of
-min |(A - I) x0|^2 + eps |x0|^2 subject to C x0 = u_now - u_ff (a least-squares map precomputed
-at load time with numpy). The first output then equals the command applied before entry and
-the state is as close to stationary as the output constraint allows.
+Bumpless entry: :meth:`HinfShiftController.enter` sets x_k = 0 (the references start at the
+measured values, e = 0, so q = 0 is stationary) and each weight state to
+x0 = m (w_now), the least-squares solution of min |(A - I) x0|^2 + eps |x0|^2 subject to
+C x0 = w_now (precomputed at load time with numpy), where w_now is the channel output that
+reproduces the commands applied before entry. The first output equals those commands and
+the state is stationary.
 
 The per-tick path (:meth:`step`) uses preallocated Python lists and floats only. This module
 imports neither tools/ nor plant_sim/; numpy is used only while loading.
@@ -38,15 +46,37 @@ DEFAULT_COEFFICIENTS = Path(__file__).resolve().parent / "generated" / "hinf_coe
 
 
 @dataclass(frozen=True)
-class HinfCoefficients:
-    """Validated discrete controller (tuples of tuples of floats; units in the module doc)."""
+class StateSpaceBlock:
+    """Discrete state space (tuples of tuples of floats)."""
 
-    Ts_s: float
     A: tuple
     B: tuple
     C: tuple
     D: tuple
-    L_aw: tuple
+
+    @property
+    def n(self) -> int:
+        """Order."""
+        return len(self.A)
+
+
+@dataclass(frozen=True)
+class HinfCoefficients:
+    """Validated discrete controller; units in the module docstring.
+
+    K: the whole controller (2 in, 2 out); K_inf_neg (2 in, 2 out), W_slip and W_Td (SISO)
+    with their anti-windup gains l_slip, l_Td (n x 1) and the decoupler gain d12: the cascade
+    the runtime executes.
+    """
+
+    Ts_s: float
+    K: StateSpaceBlock
+    K_inf_neg: StateSpaceBlock
+    W_slip: StateSpaceBlock
+    W_Td: StateSpaceBlock
+    l_slip: tuple
+    l_Td: tuple
+    d12: float
     T_ps_limits_Nm: tuple
     T_c2_limits_Nm: tuple
     gamma: float
@@ -55,25 +85,27 @@ class HinfCoefficients:
 
     @property
     def n_states(self) -> int:
-        """Controller order."""
-        return len(self.A)
+        """Order of the runtime cascade."""
+        return self.K_inf_neg.n + self.W_slip.n + self.W_Td.n
 
 
-def _matrix(doc: dict, name: str, rows: int | None, cols: int, source: str) -> tuple:
+def _matrix(doc: dict, name: str, rows: int | None, cols: int, source: str, label: str = "") -> tuple:
+    """Validate doc[name] as a rows x cols matrix of finite floats; errors name label+name."""
+    field = label + name
     if name not in doc:
-        raise ValueError(f"{source}: missing field '{name}'")
+        raise ValueError(f"{source}: missing field '{field}'")
     m = doc[name]
     if not isinstance(m, list) or (rows is not None and len(m) != rows):
-        raise ValueError(f"{source}: field '{name}' must be a list of {rows} rows, got {type(m).__name__} "
+        raise ValueError(f"{source}: field '{field}' must be a list of {rows} rows, got {type(m).__name__} "
                          f"of length {len(m) if isinstance(m, list) else '-'}")
     out = []
     for r, row in enumerate(m):
         if not isinstance(row, list) or len(row) != cols:
-            raise ValueError(f"{source}: field '{name}' row {r} must have {cols} entries")
+            raise ValueError(f"{source}: field '{field}' row {r} must have {cols} entries")
         vals = []
         for c, v in enumerate(row):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-                raise ValueError(f"{source}: field '{name}[{r}][{c}]' must be a finite number, got {v!r}")
+                raise ValueError(f"{source}: field '{field}[{r}][{c}]' must be a finite number, got {v!r}")
             vals.append(float(v))
         out.append(tuple(vals))
     return tuple(out)
@@ -91,11 +123,31 @@ def _limits(doc: dict, name: str, source: str) -> tuple:
     return (float(v[0]), float(v[1]))
 
 
-def _number(doc: dict, name: str, source: str) -> float:
+def _number(doc: dict, name: str, source: str, label: str = "") -> float:
     v = doc.get(name)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise ValueError(f"{source}: field '{name}' must be a finite number, got {v!r}")
+        raise ValueError(f"{source}: field '{label}{name}' must be a finite number, got {v!r}")
     return float(v)
+
+
+def _block(doc: dict, label: str, nin: int, nout: int, source: str) -> StateSpaceBlock:
+    A_raw = doc.get("A")
+    if not isinstance(A_raw, list) or len(A_raw) == 0:
+        raise ValueError(f"{source}: field '{label}A' must be a non-empty square matrix")
+    n = len(A_raw)
+    return StateSpaceBlock(
+        A=_matrix(doc, "A", n, n, source, label),
+        B=_matrix(doc, "B", n, nin, source, label),
+        C=_matrix(doc, "C", nout, n, source, label),
+        D=_matrix(doc, "D", nout, nin, source, label),
+    )
+
+
+def _sub(doc: dict, name: str, source: str, label: str = "") -> dict:
+    v = doc.get(name)
+    if not isinstance(v, dict):
+        raise ValueError(f"{source}: missing field '{label}{name}' (object)")
+    return v
 
 
 def coefficients_from_document(doc: dict, source: str = "<document>") -> HinfCoefficients:
@@ -107,22 +159,27 @@ def coefficients_from_document(doc: dict, source: str = "<document>") -> HinfCoe
     ts = _number(doc, "Ts_s", source)
     if abs(ts - TS_S) > 1e-12:
         raise ValueError(f"{source}: field 'Ts_s' must be {TS_S}, got {ts!r}")
-    A_raw = doc.get("A")
-    if not isinstance(A_raw, list) or len(A_raw) == 0:
-        raise ValueError(f"{source}: field 'A' must be a non-empty square matrix")
-    n = len(A_raw)
-    A = _matrix(doc, "A", n, n, source)
-    B = _matrix(doc, "B", n, 2, source)
-    C = _matrix(doc, "C", 2, n, source)
-    D = _matrix(doc, "D", 2, 2, source)
-    L_aw = _matrix(doc, "L_aw", n, 2, source)
+    K = _block(doc, "", 2, 2, source)
+    st = _sub(doc, "structure", source)
+    K_inf = _block(_sub(st, "K_inf_neg", source, "structure."), "structure.K_inf_neg.", 2, 2, source)
+    ws_doc = _sub(st, "W_slip", source, "structure.")
+    wt_doc = _sub(st, "W_Td", source, "structure.")
+    W_slip = _block(ws_doc, "structure.W_slip.", 1, 1, source)
+    W_Td = _block(wt_doc, "structure.W_Td.", 1, 1, source)
+    l_slip = _matrix(ws_doc, "l_aw", W_slip.n, 1, source, "structure.W_slip.")
+    l_Td = _matrix(wt_doc, "l_aw", W_Td.n, 1, source, "structure.W_Td.")
+    d12 = _number(st, "decoupler_d12", source, "structure.")
+    if K.n != K_inf.n + W_slip.n + W_Td.n:
+        raise ValueError(f"{source}: field 'A' has order {K.n}, but the cascade in 'structure' has order "
+                         f"{K_inf.n + W_slip.n + W_Td.n}")
     gamma = _number(doc, "gamma", source)
     gamma_min = _number(doc, "gamma_min", source)
     if not 1.0 <= gamma_min <= gamma:
         raise ValueError(f"{source}: fields 'gamma_min'/'gamma' must satisfy 1 <= gamma_min <= gamma, "
                          f"got {gamma_min!r}, {gamma!r}")
     return HinfCoefficients(
-        Ts_s=ts, A=A, B=B, C=C, D=D, L_aw=L_aw,
+        Ts_s=ts, K=K, K_inf_neg=K_inf, W_slip=W_slip, W_Td=W_Td,
+        l_slip=tuple(r[0] for r in l_slip), l_Td=tuple(r[0] for r in l_Td), d12=d12,
         T_ps_limits_Nm=_limits(doc, "T_ps", source),
         T_c2_limits_Nm=_limits(doc, "T_c2", source),
         gamma=gamma, gamma_min=gamma_min, source=source,
@@ -139,68 +196,131 @@ def load_hinf_coefficients(path: str | Path = DEFAULT_COEFFICIENTS) -> HinfCoeff
     return coefficients_from_document(doc, str(path))
 
 
-def _entry_map(coeffs: HinfCoefficients) -> list:
-    """M_v (n x 2): x0 = M_v v0 minimises |(A-I)x0|^2 + eps|x0|^2 s.t. C x0 = v0 (load time)."""
+def _entry_map(block: StateSpaceBlock) -> list:
+    """m (n): x0 = m w minimises |(A-I)x0|^2 + eps|x0|^2 s.t. C x0 = w (SISO block, load time)."""
     import numpy as np  # load time only
 
-    A = np.array(coeffs.A)
-    C = np.array(coeffs.C)
+    A = np.array(block.A)
+    C = np.array(block.C)
     n = A.shape[0]
     AmI = A - np.eye(n)
     H = AmI.T @ AmI
     H = H + 1e-9 * max(float(np.max(np.diag(H))), 1e-30) * np.eye(n)
-    kkt = np.block([[H, C.T], [C, np.zeros((2, 2))]])
-    rhs = np.vstack([np.zeros((n, 2)), np.eye(2)])
+    kkt = np.block([[H, C.T], [C, np.zeros((1, 1))]])
+    rhs = np.vstack([np.zeros((n, 1)), np.ones((1, 1))])
     sol = np.linalg.solve(kkt, rhs)
-    return [[float(v) for v in row] for row in sol[:n, :]]
+    return [float(v) for v in sol[:n, 0]]
+
+
+class _Siso:
+    """Preallocated SISO discrete state space with back-calculation (per-tick helper)."""
+
+    def __init__(self, block: StateSpaceBlock, l_aw: tuple, anti_windup: bool):
+        self.n = block.n
+        self.A = [list(r) for r in block.A]
+        self.B = [r[0] for r in block.B]
+        self.C = list(block.C[0])
+        self.D = block.D[0][0]
+        self.L = [(v if anti_windup else 0.0) for v in l_aw]
+        self.m = _entry_map(block)
+        self.x = [0.0] * self.n
+        self.xn = [0.0] * self.n
+
+    def output(self, q: float) -> float:
+        x = self.x
+        C = self.C
+        acc = self.D * q
+        for i in range(self.n):
+            acc += C[i] * x[i]
+        return acc
+
+    def update(self, q: float, dw: float) -> None:
+        x = self.x
+        xn = self.xn
+        A = self.A
+        B = self.B
+        L = self.L
+        n = self.n
+        for i in range(n):
+            row = A[i]
+            acc = B[i] * q + L[i] * dw
+            for j in range(n):
+                acc += row[j] * x[j]
+            xn[i] = acc
+        for i in range(n):
+            x[i] = xn[i]
+
+    def set_output(self, w: float) -> None:
+        m = self.m
+        x = self.x
+        for i in range(self.n):
+            x[i] = m[i] * w
+
+    def zero(self) -> None:
+        x = self.x
+        for i in range(self.n):
+            x[i] = 0.0
 
 
 class HinfShiftController:
     """Fixed-size discrete H-infinity shift controller for the inertia phase.
 
     After :meth:`step`, ``T_ps_cmd`` and ``T_c2_cmd`` hold the saturated commands [Nm];
-    ``saturated`` is True when either was clamped this tick. ``anti_windup=False`` disables the
-    back-calculation (for comparison only).
+    ``saturated`` is True when either was clamped this tick. ``anti_windup=False`` runs the
+    same linear controller followed by a plain clamp (comparison baseline only).
     """
 
     def __init__(self, coeffs: HinfCoefficients, anti_windup: bool = True):
         self.coeffs = coeffs
-        n = coeffs.n_states
-        self.n = n
-        self._A = [list(r) for r in coeffs.A]
-        self._B0 = [r[0] for r in coeffs.B]
-        self._B1 = [r[1] for r in coeffs.B]
-        self._C0 = list(coeffs.C[0])
-        self._C1 = list(coeffs.C[1])
-        self._D00, self._D01 = coeffs.D[0]
-        self._D10, self._D11 = coeffs.D[1]
-        aw = 1.0 if anti_windup else 0.0
-        self._L0 = [aw * r[0] for r in coeffs.L_aw]
-        self._L1 = [aw * r[1] for r in coeffs.L_aw]
-        self._Mv0 = [0.0] * n
-        self._Mv1 = [0.0] * n
-        for i, row in enumerate(_entry_map(coeffs)):
-            self._Mv0[i] = row[0]
-            self._Mv1[i] = row[1]
+        self.anti_windup = anti_windup
+        k = coeffs.K_inf_neg
+        self._nk = k.n
+        self._Ak = [list(r) for r in k.A]
+        self._Bk0 = [r[0] for r in k.B]
+        self._Bk1 = [r[1] for r in k.B]
+        self._Ck0 = list(k.C[0])
+        self._Ck1 = list(k.C[1])
+        self._Dk00, self._Dk01 = k.D[0]
+        self._Dk10, self._Dk11 = k.D[1]
+        self._xk = [0.0] * k.n
+        self._xkn = [0.0] * k.n
+        self._ws = _Siso(coeffs.W_slip, coeffs.l_slip, anti_windup)
+        self._wt = _Siso(coeffs.W_Td, coeffs.l_Td, anti_windup)
+        self._d12 = coeffs.d12
         self._ps_lo, self._ps_hi = coeffs.T_ps_limits_Nm
         self._c2_lo, self._c2_hi = coeffs.T_c2_limits_Nm
-        self._x = [0.0] * n
-        self._xn = [0.0] * n
         self.T_ps_cmd = 0.0
         self.T_c2_cmd = 0.0
-        self.delta_T_ps = 0.0
-        self.delta_T_c2 = 0.0
         self.saturated = False
+
+    @property
+    def n_states(self) -> int:
+        """Controller order."""
+        return self.coeffs.n_states
+
+    def set_limits(self, T_ps_min: float, T_ps_max: float, T_c2_min: float, T_c2_max: float) -> None:
+        """Change the command limits [Nm] (e.g. the power-source torque available now); they
+        must lie inside the limits of the coefficient file. Allocation-free."""
+        ps_lo, ps_hi = self.coeffs.T_ps_limits_Nm
+        c2_lo, c2_hi = self.coeffs.T_c2_limits_Nm
+        if not (ps_lo <= T_ps_min < T_ps_max <= ps_hi):
+            raise ValueError(f"T_ps limits [{T_ps_min}, {T_ps_max}] Nm outside [{ps_lo}, {ps_hi}] Nm")
+        if not (c2_lo <= T_c2_min < T_c2_max <= c2_hi):
+            raise ValueError(f"T_c2 limits [{T_c2_min}, {T_c2_max}] Nm outside [{c2_lo}, {c2_hi}] Nm")
+        self._ps_lo = T_ps_min
+        self._ps_hi = T_ps_max
+        self._c2_lo = T_c2_min
+        self._c2_hi = T_c2_max
 
     def reset(self) -> None:
         """Zero the controller state and outputs."""
-        x = self._x
-        for i in range(self.n):
-            x[i] = 0.0
+        xk = self._xk
+        for i in range(self._nk):
+            xk[i] = 0.0
+        self._ws.zero()
+        self._wt.zero()
         self.T_ps_cmd = 0.0
         self.T_c2_cmd = 0.0
-        self.delta_T_ps = 0.0
-        self.delta_T_c2 = 0.0
         self.saturated = False
 
     def enter(self, slip: float, T_d: float, T_ps_now: float, T_c2_now: float,
@@ -210,20 +330,17 @@ class HinfShiftController:
         slip [rad/s] and T_d [Nm] are the measurements at entry (the references are planned to
         start there, so the entry error is zero); T_ps_now, T_c2_now [Nm] are the commands
         applied on the last tick; T_ps_ff, T_c2_ff [Nm] the feed-forward of the first tick.
-        Sets the state so that the controller output plus feed-forward equals the applied
-        commands (see the module docstring).
+        Sets the state so that the first outputs equal T_ps_now, T_c2_now (module docstring).
         """
-        v0 = T_ps_now - T_ps_ff
-        v1 = T_c2_now - T_c2_ff
-        x = self._x
-        Mv0 = self._Mv0
-        Mv1 = self._Mv1
-        for i in range(self.n):
-            x[i] = Mv0[i] * v0 + Mv1[i] * v1
+        xk = self._xk
+        for i in range(self._nk):
+            xk[i] = 0.0
+        w_td = T_c2_now - T_c2_ff
+        w_slip = T_ps_now - T_ps_ff - self._d12 * w_td
+        self._ws.set_output(w_slip)
+        self._wt.set_output(w_td)
         self.T_ps_cmd = T_ps_now
         self.T_c2_cmd = T_c2_now
-        self.delta_T_ps = v0
-        self.delta_T_c2 = v1
         self.saturated = False
 
     def step(self, slip_ref: float, slip: float, T_d_ref: float, T_d: float,
@@ -234,42 +351,55 @@ class HinfShiftController:
         """
         e0 = slip_ref - slip
         e1 = T_d_ref - T_d
-        x = self._x
-        xn = self._xn
-        C0 = self._C0
-        C1 = self._C1
-        n = self.n
-        v0 = self._D00 * e0 + self._D01 * e1
-        v1 = self._D10 * e0 + self._D11 * e1
-        for i in range(n):
-            xi = x[i]
-            v0 += C0[i] * xi
-            v1 += C1[i] * xi
-        u0 = T_ps_ff + v0
-        u1 = T_c2_ff + v1
-        s0 = self._ps_lo if u0 < self._ps_lo else (self._ps_hi if u0 > self._ps_hi else u0)
+        # stable H-inf part: output, then state update (it never sees the limits)
+        xk = self._xk
+        xkn = self._xkn
+        Ck0 = self._Ck0
+        Ck1 = self._Ck1
+        nk = self._nk
+        q0 = self._Dk00 * e0 + self._Dk01 * e1
+        q1 = self._Dk10 * e0 + self._Dk11 * e1
+        for i in range(nk):
+            xi = xk[i]
+            q0 += Ck0[i] * xi
+            q1 += Ck1[i] * xi
+        Ak = self._Ak
+        Bk0 = self._Bk0
+        Bk1 = self._Bk1
+        for i in range(nk):
+            row = Ak[i]
+            acc = Bk0[i] * e0 + Bk1[i] * e1
+            for j in range(nk):
+                acc += row[j] * xk[j]
+            xkn[i] = acc
+        for i in range(nk):
+            xk[i] = xkn[i]
+        # weights (integrators), decoupler, clamps
+        ws = self._ws
+        wt = self._wt
+        w0 = ws.output(q0)
+        w1 = wt.output(q1)
+        u1 = T_c2_ff + w1
         s1 = self._c2_lo if u1 < self._c2_lo else (self._c2_hi if u1 > self._c2_hi else u1)
-        d0 = s0 - u0
-        d1 = s1 - u1
-        A = self._A
-        B0 = self._B0
-        B1 = self._B1
-        L0 = self._L0
-        L1 = self._L1
-        for i in range(n):
-            row = A[i]
-            acc = B0[i] * e0 + B1[i] * e1 + L0[i] * d0 + L1[i] * d1
-            for j in range(n):
-                acc += row[j] * x[j]
-            xn[i] = acc
-        for i in range(n):
-            x[i] = xn[i]
-        self.delta_T_ps = v0
-        self.delta_T_c2 = v1
+        if self.anti_windup:
+            u0 = T_ps_ff + w0 + self._d12 * (s1 - T_c2_ff)
+        else:
+            u0 = T_ps_ff + w0 + self._d12 * w1
+        s0 = self._ps_lo if u0 < self._ps_lo else (self._ps_hi if u0 > self._ps_hi else u0)
+        # back-calculation: realised channel outputs minus the unclamped ones
+        ws.update(q0, s0 - u0)
+        wt.update(q1, s1 - u1)
         self.T_ps_cmd = s0
         self.T_c2_cmd = s1
-        self.saturated = d0 != 0.0 or d1 != 0.0
+        self.saturated = s0 != u0 or s1 != u1
 
     def state_norm(self) -> float:
-        """Euclidean norm of the controller state (diagnostics, not per tick)."""
-        return math.sqrt(sum(v * v for v in self._x))
+        """Euclidean norm of the whole controller state (diagnostics, not per tick)."""
+        acc = 0.0
+        for v in self._xk:
+            acc += v * v
+        for v in self._ws.x:
+            acc += v * v
+        for v in self._wt.x:
+            acc += v * v
+        return math.sqrt(acc)

@@ -8,13 +8,19 @@ Procedure (McFarlane & Glover 1990; Skogestad & Postlethwaite 2005, sec 9.4):
    * W_dec: static decoupler [[1, d12], [0, 1]] with d12 = -G_12(0)/G_11(0): T_ps follows
      T_c2 so that clutch torque does not move the slip at low frequency (G is upper triangular:
      T_ps does not reach T_d while the clutch slips).
-   * W_1 = diag(w_slip, w_Td): w_slip = k1 (s + w_I)/s (the plant already integrates the slip);
-     w_Td = k2 (s + w_I)/s^2 * N(s), N(s) a partial inverse of the shuffle resonance of the
-     drive shaft (5.9 Hz, zeta 0.09) that moves it to 3 w_n with zeta 0.7 but keeps
-     zeta_n = 0.15 of the numerator so that the loop still damps the mode (0.093 -> 0.116).
-   * k1, k2 put the diagonal of G_s at |.| = 1 at w_c = 2 pi 5 Hz, so that G_s approximates
-     the desired loop G_d(s) = w_c' (s + w_I)/s^2 (integral action, -20 dB/dec at crossover,
-     Fig 13), w_I = w_c/5.
+   * W_1 = diag(w_slip, w_Td): w_slip = k1 (s + w_I)/s, a PI (the plant already integrates
+     the slip; the PI integrator rejects a constant clutch-torque error); w_Td = k2/s * N(s),
+     an integrator (T_d responds statically to T_c2 below the shuffle mode) times the
+     shaping filter N(s) = (s^2 + 2 zeta_n w_n s + w_n^2)/w_n^2 / ((s/z_d + 1)(s/(3 w_n) + 1))
+     with zeta_n = max(zeta_plant, 0.5) and z_d = k_d/c_d the drive-shaft zero of G_22: it
+     inverts G_22's dynamics so that G_s22 ~ w_c/s up to 3 w_n. If the shuffle mode is well
+     damped (bench file: c_d = 300 Nms/rad, zeta 0.70 while slipping) the zeros cancel it;
+     if it is lightly damped (c_d = 40: zeta 0.09) they are not placed on the plant poles but
+     at zeta 0.5, and the high loop gain near w_n pulls the closed-loop poles onto them
+     (active damping instead of a cancellation). N(0) = 1.
+   * k1 puts |G_s11(j w_c)| = 1, k2 matches the low-frequency asymptote w_c/s of G_s22, so
+     G_s approximates the desired loop G_d(s) = w_c/s (Fig 13) around w_c = 2 pi 5 Hz;
+     w_I = w_c/5.
 3. Glover-McFarlane normalised-coprime-factor robust stabilisation of G_s (eq 31) with
    scipy Riccati solvers (python-control 0.10 has hinfsyn/h2syn/mixsyn/augw only and slycot
    0.7 wraps SB10AD/DD/FD/HD/JD/YD but not the loop-shaping routines SB10ID/KD, so the
@@ -61,11 +67,12 @@ class ShapingSpec:
 
     crossover_hz: float = 5.0          # desired crossover of G_d (sec 3.2.2)
     integral_ratio: float = 5.0        # w_I = w_c / integral_ratio
-    notch_zeta_num: float = 0.15       # damping kept in the numerator of N(s)
-    notch_target_ratio: float = 3.0    # N(s) places the resonance at this multiple of w_n
-    notch_target_zeta: float = 0.7
+    notch_zeta_num: float = 0.5        # least damping of the zeros of N(s) at w_n: where the
+                                       # loop pulls the shuffle poles (active damping); the
+                                       # plant's own damping is used when it is larger
+    notch_target_ratio: float = 3.0    # roll-off pole of N(s) at this multiple of w_n
     gamma_factor: float = 1.1          # gamma = gamma_factor * gamma_min
-    anti_windup_weight: float = 1.0e-2  # R/Q of the DARE that sets the anti-windup gain
+    anti_windup_tracking_ratio: float = 3.0  # back-calculation tracking rate / w_c
 
 
 @dataclass
@@ -85,6 +92,9 @@ class HinfDesign:
     w_I: float
     k_gain: tuple
     d12: float
+    Kinf_neg_d: ct.StateSpace = None   # -K_inf discretised: q = (-K_inf) e
+    w_slip_d: ct.StateSpace = None     # slip-channel weight, discretised
+    w_td_d: ct.StateSpace = None       # drive-torque-channel weight, discretised
     checks: dict = field(default_factory=dict)
 
 
@@ -99,7 +109,8 @@ def shuffle_mode(A: np.ndarray) -> tuple[float, float]:
 def shaping_weight(G: ct.StateSpace, spec: ShapingSpec):
     """Pre-compensator W = W_dec * diag(w_slip, w_Td) of eq 28 (see module docstring).
 
-    Returns (W, d12, (k1, k2), w_I).
+    Returns (W, d12, (k1, k2), w_I, (w_slip, w_Td)) - the channel weights separately for the
+    structured runtime.
     """
     s = ct.tf("s")
     wc = 2.0 * np.pi * spec.crossover_hz
@@ -107,29 +118,34 @@ def shaping_weight(G: ct.StateSpace, spec: ShapingSpec):
     g0 = G(1e-6j)
     d12 = float(np.real(-g0[0, 1] / g0[0, 0]))
     wn, zeta_p = shuffle_mode(G.A)
-    wd = spec.notch_target_ratio * wn
-    notch = (s**2 + 2 * spec.notch_zeta_num * wn * s + wn**2) / (
-        s**2 + 2 * spec.notch_target_zeta * wd * s + wd**2
-    ) * (wd / wn) ** 2
+    wr = spec.notch_target_ratio * wn
+    zeta_n = max(zeta_p, spec.notch_zeta_num)
+    # N(s): zeros on the shuffle mode, poles on the real drive-shaft zero(s) of G_22
+    # (-k_d/c_d) and one roll-off pole at 3 w_n; N(0) = 1
+    notch = (s**2 + 2 * zeta_n * wn * s + wn**2) / wn**2 / (s / wr + 1)
+    for z in np.roots(np.asarray(ct.tf(ct.ss(G[1, 1])).num[0][0], dtype=float)):
+        if abs(z.imag) < 1e-9 and z.real < 0:
+            notch = notch / (s / abs(z.real) + 1)
     w1 = (s + w_I) / s
-    w2 = (s + w_I) / s**2 * notch
+    w2 = 1 / s * notch
     g11 = ct.tf(ct.ss(G[0, 0]))
     g22 = ct.tf(ct.ss(G[1, 1]))
+    # slip: |G_s11(j w_c)| = |G_d(j w_c)| = 1. T_d: match G_d's low-frequency asymptote
+    # w_c/s (N(0) = 1), so that a resonance left by N (lightly damped shaft) does not set it
     k1 = 1.0 / abs(complex((g11 * w1)(1j * wc)))
-    k2 = 1.0 / abs(complex((g22 * w2)(1j * wc)))
-    W1 = ct.append(ct.ss(k1 * w1), ct.ss(k2 * w2))
+    k2 = wc / abs(complex(g22(0.0)))
+    w_slip = ct.ss(k1 * w1)
+    w_td = ct.minreal(ct.ss(k2 * w2), verbose=False)
+    W1 = ct.append(w_slip, w_td)
     Wdec = ct.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), np.array([[1.0, d12], [0.0, 1.0]]))
     W = ct.minreal(Wdec * W1, verbose=False)
-    return W, d12, (float(k1), float(k2)), float(w_I)
+    return W, d12, (float(k1), float(k2)), float(w_I), (w_slip, w_td)
 
 
 def desired_loop(spec: ShapingSpec) -> ct.TransferFunction:
-    """Desired loop G_d(s) = k (s + w_I)/s^2 with |G_d(j w_c)| = 1 (Fig 13), SISO."""
+    """Desired loop G_d(s) = w_c / s (Fig 13: 5 Hz crossover, integral action), SISO."""
     s = ct.tf("s")
-    wc = 2.0 * np.pi * spec.crossover_hz
-    w_I = wc / spec.integral_ratio
-    gd = (s + w_I) / s**2
-    return gd / abs(complex(gd(1j * wc)))
+    return 2.0 * np.pi * spec.crossover_hz / s
 
 
 def ncf_robust_controller(Gs: ct.StateSpace, gamma_factor: float = 1.1):
@@ -177,20 +193,6 @@ def discretise_controller(K: ct.StateSpace, Ts: float, prewarp_hz: float) -> ct.
     At Ts = 0.5 ms and 5 Hz the two differ by w Ts = 0.016 rad, so the choice is not critical.
     """
     return ct.c2d(K, Ts, method="tustin", prewarp_frequency=2.0 * np.pi * prewarp_hz)
-
-
-def anti_windup_gain(Kd: ct.StateSpace, weight: float) -> np.ndarray:
-    """Back-calculation gain L_aw (n x 2) of the observer-form anti-windup.
-
-    The runtime updates x+ = A x + B e + L_aw (u_sat - u_unsat); while saturated the state
-    evolves with A - L_aw C, which must be Schur. L_aw is the steady Kalman-predictor gain of
-    (A, C) from the DARE with Q = I, R = weight I (Astrom & Wittenmark, "observer" anti-windup).
-    """
-    A, C = np.asarray(Kd.A), np.asarray(Kd.C)
-    n = A.shape[0]
-    R = weight * np.eye(C.shape[0])
-    P = sla.solve_discrete_are(A.T, C.T, np.eye(n), R)
-    return A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
 
 
 def discrete_closed_loop(Gd_sys: ct.StateSpace, Kd: ct.StateSpace, delay_ticks: int) -> np.ndarray:
@@ -283,7 +285,7 @@ def design(p: DrivetrainParams, spec: ShapingSpec = ShapingSpec(), Ts: float = T
     """Full synthesis: weights, GM controller, K = W K_inf (eq 29), discretisation, checks."""
     A, B, C, D, _E = reduced_state_space(p)
     G = ct.ss(A, B, C, D)
-    W, d12, kg, w_I = shaping_weight(G, spec)
+    W, d12, kg, w_I, (w_slip, w_td) = shaping_weight(G, spec)
     Gs = ct.minreal(G * W, verbose=False)
     Kinf, gmin, gamma = ncf_robust_controller(Gs, spec.gamma_factor)
     # u = W K_inf y (positive feedback) == Delta u = (-W K_inf) e with e = r - y
@@ -294,7 +296,43 @@ def design(p: DrivetrainParams, spec: ShapingSpec = ShapingSpec(), Ts: float = T
     checks["spectral_radius_no_delay"] = spectral_radius(discrete_closed_loop(Gzoh, Kd, 0))
     checks["spectral_radius_one_tick_delay"] = spectral_radius(discrete_closed_loop(Gzoh, Kd, 1))
     checks["controller_spectral_radius"] = spectral_radius(np.asarray(Kd.A))
-    return HinfDesign(p, spec, G, W, Gs, Kinf, K, Kd, gmin, gamma, w_I, kg, d12, checks)
+    parts = [discretise_controller(sys_, Ts, spec.crossover_hz) for sys_ in (-1.0 * Kinf, w_slip, w_td)]
+    checks["structured_equals_K"] = structured_matches(Kd, parts[0], parts[1], parts[2], d12)
+    return HinfDesign(p, spec, G, W, Gs, Kinf, K, Kd, gmin, gamma, w_I, kg, d12, *parts, checks=checks)
+
+
+def structured_matches(Kd, Kneg_d, ws_d, wt_d, d12, n_steps: int = 400, seed: int = 7) -> float:
+    """Max |difference| between K (one state space) and the runtime cascade
+    W_dec * diag(w_slip, w_Td) * (-K_inf) on a deterministic random error sequence [Nm]."""
+    rng = np.random.default_rng(seed)
+    e = rng.standard_normal((2, n_steps)) * np.array([[5.0], [50.0]])
+    t = np.arange(n_steps) * Kd.dt
+    y_full = np.asarray(ct.forced_response(Kd, T=t, U=e).outputs)
+    q = np.asarray(ct.forced_response(Kneg_d, T=t, U=e).outputs)
+    w0 = np.asarray(ct.forced_response(ws_d, T=t, U=q[0]).outputs).ravel()
+    w1 = np.asarray(ct.forced_response(wt_d, T=t, U=q[1]).outputs).ravel()
+    y_struct = np.vstack([w0 + d12 * w1, w1])
+    return float(np.max(np.abs(y_full - y_struct)) / max(1.0, float(np.max(np.abs(y_full)))))
+
+
+def channel_anti_windup_gain(sys_d: ct.StateSpace, Ts: float, tracking_rad_s: float) -> np.ndarray:
+    """Back-calculation gain l (n x 1) of one SISO weight channel.
+
+    In the runtime x+ = A x + B q + l (w_sat - w): while the channel is clamped its state
+    moves with A - l C. The integrator eigenvalue(s) (|z| ~ 1) are moved to
+    exp(-tracking_rad_s Ts), the other (stable, well-damped) eigenvalues are kept, so the
+    tracking time constant is 1/tracking_rad_s (pole placement, scipy.signal.place_poles).
+    """
+    import scipy.signal as ssig
+
+    A = np.asarray(sys_d.A)
+    C = np.asarray(sys_d.C)
+    ev = np.linalg.eigvals(A)
+    target = np.where(np.abs(ev) > 0.9999, np.exp(-tracking_rad_s * Ts), ev)
+    if A.shape[0] == 1:
+        return ((A[0, 0] - target[0].real) / C[0, 0]) * np.ones((1, 1))
+    res = ssig.place_poles(A.T, C.T, target)
+    return np.asarray(res.gain_matrix).T.real
 
 
 def _git_rev() -> str | None:
@@ -305,11 +343,29 @@ def _git_rev() -> str | None:
     return res.stdout.strip() if res.returncode == 0 else None
 
 
-def coefficients_document(dz: HinfDesign, params_path: Path, L_aw: np.ndarray) -> dict:
+def _ss_block(sys_d: ct.StateSpace) -> dict:
+    return {
+        "A": np.asarray(sys_d.A).tolist(),
+        "B": np.asarray(sys_d.B).tolist(),
+        "C": np.asarray(sys_d.C).tolist(),
+        "D": np.asarray(sys_d.D).tolist(),
+    }
+
+
+def anti_windup_gains(dz: HinfDesign) -> tuple[np.ndarray, np.ndarray]:
+    """Back-calculation gains of the slip and drive-torque weight channels."""
+    rate = dz.spec.anti_windup_tracking_ratio * 2.0 * np.pi * dz.spec.crossover_hz
+    return (
+        channel_anti_windup_gain(dz.w_slip_d, dz.Kd.dt, rate),
+        channel_anti_windup_gain(dz.w_td_d, dz.Kd.dt, rate),
+    )
+
+
+def coefficients_document(dz: HinfDesign, params_path: Path) -> dict:
     """The JSON document of schema brdct-hinf/1 the firmware loads."""
-    Kd = dz.Kd
     sha = hashlib.sha256(params_path.read_bytes()).hexdigest()
     c = dz.checks
+    l_slip, l_td = anti_windup_gains(dz)
     return {
         "schema": SCHEMA,
         "generated_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -332,9 +388,12 @@ def coefficients_document(dz: HinfDesign, params_path: Path, L_aw: np.ndarray) -
         "discretisation": "tustin, prewarp at the desired crossover",
         "convention": (
             "input e = [slip_ref - slip, T_d_ref - T_d] (rad/s, Nm); output Delta u = "
-            "[Delta T_ps, Delta T_c2] (Nm) added to the feed-forward (T_ps_ff, T_c2_ff); "
-            "x[k+1] = A x[k] + B e[k] + L_aw (u_sat[k] - u[k]), Delta u[k] = C x[k] + D e[k]. "
-            "The controller contains integrators: the runtime must apply anti-windup."
+            "[Delta T_ps, Delta T_c2] (Nm) added to the feed-forward (T_ps_ff, T_c2_ff). "
+            "A, B, C, D: the whole discrete controller K = W K_inf (negative feedback on e). "
+            "The runtime executes the identical cascade in 'structure': q = K_inf_neg e, "
+            "w_slip = W_slip q[0], w_Td = W_Td q[1], T_c2 = sat(T_c2_ff + w_Td), "
+            "T_ps = sat(T_ps_ff + w_slip + d12 (T_c2 - T_c2_ff)); the weights contain the "
+            "integrators and carry back-calculation anti-windup x+ = A x + B q + l (w_sat - w)."
         ),
         "inputs": [
             {"name": "slip_error", "unit": "rad/s"},
@@ -348,11 +407,13 @@ def coefficients_document(dz: HinfDesign, params_path: Path, L_aw: np.ndarray) -
             "T_ps": list(OUTPUT_LIMITS_NM["T_ps"]),
             "T_c2": list(OUTPUT_LIMITS_NM["T_c2"]),
         },
-        "A": np.asarray(Kd.A).tolist(),
-        "B": np.asarray(Kd.B).tolist(),
-        "C": np.asarray(Kd.C).tolist(),
-        "D": np.asarray(Kd.D).tolist(),
-        "L_aw": np.asarray(L_aw).tolist(),
+        **_ss_block(dz.Kd),
+        "structure": {
+            "K_inf_neg": _ss_block(dz.Kinf_neg_d),
+            "W_slip": {**_ss_block(dz.w_slip_d), "l_aw": l_slip.tolist()},
+            "W_Td": {**_ss_block(dz.w_td_d), "l_aw": l_td.tolist()},
+            "decoupler_d12": dz.d12,
+        },
     }
 
 
@@ -460,12 +521,13 @@ def main(argv=None) -> int:
         if not dz.checks[key] < 1.0:
             print(f"FAIL: {key} = {dz.checks[key]:.6f} >= 1", file=sys.stderr)
             ok = False
-    L_aw = anti_windup_gain(dz.Kd, dz.spec.anti_windup_weight)
-    rho_aw = spectral_radius(np.asarray(dz.Kd.A) - L_aw @ np.asarray(dz.Kd.C))
-    print(f"anti-windup: spectral radius of A - L_aw C = {rho_aw:.6f}")
+    print(f"runtime cascade vs K: max relative difference {dz.checks['structured_equals_K']:.2e}")
+    if not dz.checks["structured_equals_K"] < 1e-9:
+        print("FAIL: structured runtime cascade does not reproduce K", file=sys.stderr)
+        ok = False
     if not ok:
         return 1
-    doc = coefficients_document(dz, params_path, L_aw)
+    doc = coefficients_document(dz, params_path)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=1) + "\n")
