@@ -48,6 +48,7 @@ def test_firmware_tick_allocation_free_through_all_phases():
         seen.add(app.pout.phase)
 
     def hook(fw, t, k):
+        node.drain(t)                      # python-can hands over its received Message objects
         measured_tick(t)
         node.send(cmd, t)                  # python-can's copy in the bus is outside the window
         node.send(status, t)

@@ -16,6 +16,7 @@ COMMANDS = {
     "experiments": ("tools.experiments", "run the paper's experiments and print the side-by-side tables"),
     "sweep": ("tools.sweep", "Monte-Carlo sweep of tie-up / up-shift scenarios"),
     "faults": ("tools.fault_campaign", "fault campaign table"),
+    "benchmark": ("tools.benchmark", "benchmarks: firmware, plant, codec, unix-bus, endurance"),
 }
 
 

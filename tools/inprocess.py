@@ -40,16 +40,16 @@ class InProcessBench:
 
     def step(self, fw_hook=None) -> bool:
         """One lockstep tick; returns False once the scenario has finished. ``fw_hook(tcu)`` is
-        called instead of the plain firmware tick (for measurements)."""
+        called instead of draining the bus and ticking the firmware (for measurements)."""
         k = self.tick
         t = self.plant.bench.t
         if self.plant.begin_tick(k):
             return False
-        self.fw_node.drain(t)
         if fw_hook is None:
+            self.fw_node.drain(t)
             self.fw._one_tick(t, k, 0.0)
         else:
-            fw_hook(self.fw, t, k)
+            fw_hook(self.fw, t, k)          # the hook drains the bus and ticks the firmware
         self.fw_node.send_tcu_done(k, t)
         self.plant_node.drain(t)
         self.plant.end_tick(k)
