@@ -1,0 +1,171 @@
+"""H-infinity loop-shaping synthesis (sec 3.2.2): gamma, crossover, stability, robustness,
+the generated coefficient file."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+
+from tools import hinf
+from tools.reduced_model import load_drivetrain_params, reduced_state_space
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = ROOT / "params" / "bench_brdct.toml"
+GENERATED = ROOT / "firmware_py" / "generated" / "hinf_coefficients.json"
+
+
+@pytest.fixture(scope="module")
+def p():
+    return load_drivetrain_params(PARAMS)
+
+
+@pytest.fixture(scope="module")
+def dz(p):
+    return hinf.design(p)
+
+
+def test_gm_scalar_integrator_closed_form():
+    """For G_s = w/s the normalised coprime factor margin is known in closed form:
+    X = w, Z = 1/w, gamma_min = sqrt(1 + XZ) = sqrt(2) (McFarlane & Glover)."""
+    w = 7.0
+    _K, gmin, gamma = hinf.ncf_robust_controller(ct.ss([[0.0]], [[1.0]], [[w]], [[0.0]]), 1.1)
+    assert gmin == pytest.approx(np.sqrt(2.0), rel=1e-9)
+    assert gamma == pytest.approx(1.1 * np.sqrt(2.0), rel=1e-9)
+
+
+def test_gamma_bound_and_achieved_norm(dz):
+    """gamma <= 4 and the central controller achieves the eq 31 cost
+    ||[I; K_inf] (I - G_s K_inf)^-1 [G_s, I]||_inf <= gamma (positive feedback)."""
+    print(f"gamma_min = {dz.gamma_min:.4f}, gamma = {dz.gamma:.4f}")
+    assert 1.0 < dz.gamma_min <= dz.gamma <= hinf.GAMMA_MAX
+    assert dz.gamma == pytest.approx(1.1 * dz.gamma_min)
+    w = hinf.freq_grid()
+    Gs = np.asarray(dz.Gs(1j * w)).reshape(2, 2, len(w))
+    Ki = np.asarray(dz.Kinf(1j * w)).reshape(2, 2, len(w))
+    peak = 0.0
+    I2 = np.eye(2)
+    for k in range(len(w)):
+        g, kk = Gs[:, :, k], Ki[:, :, k]
+        M = np.vstack([I2, kk]) @ np.linalg.inv(I2 - g @ kk) @ np.hstack([g, I2])
+        peak = max(peak, np.linalg.svd(M, compute_uv=False)[0])
+    print(f"achieved eq 31 norm = {peak:.4f}")
+    assert peak <= dz.gamma * (1 + 1e-6)
+    assert peak >= dz.gamma_min * (1 - 1e-3)
+
+
+def test_shaped_and_achieved_crossover(dz):
+    """Shaped-plant and achieved loop crossovers of both loops lie between 3 and 8 Hz
+    (desired 5 Hz, Fig 13)."""
+    c = dz.checks
+    print("shaped:", c["shaped_crossover_hz"], "loop:", c["loop_crossover_hz"])
+    for key in ("shaped_crossover_hz", "loop_crossover_hz"):
+        for name, xs in c[key].items():
+            assert xs, f"{key} {name}: no crossover"
+            assert 3.0 <= xs[0] <= 8.0, f"{key} {name}: {xs}"
+
+
+def test_integral_action(dz):
+    """The loop has integral action in both channels: |G K| grows without bound at low
+    frequency (constant clutch-torque and road-load errors are rejected)."""
+    L_lo = np.asarray((dz.G * dz.K)(1j * 1e-3)).reshape(2, 2)
+    assert np.linalg.svd(L_lo, compute_uv=False)[-1] > 1e3
+
+
+def test_discrete_closed_loop_stable(dz):
+    """Sampled loop (ZOH plant, Tustin controller, Ts = 0.5 ms) is stable without and with
+    one tick of transport delay (CAN round trip)."""
+    r0 = dz.checks["spectral_radius_no_delay"]
+    r1 = dz.checks["spectral_radius_one_tick_delay"]
+    print(f"spectral radius: no delay {r0:.6f}, one tick {r1:.6f}")
+    assert r0 < 1.0 and r1 < 1.0
+
+
+def test_margins(dz):
+    """Loop-at-a-time margins at the plant inputs and the sensitivity peak are those of a
+    robust design (PM > 45 deg, GM > 6 dB, |S| < 2)."""
+    c = dz.checks
+    for name, m in c["margins"].items():
+        print(name, m)
+        assert m["phase_margin_deg"] > 45.0
+        assert m["gain_margin_db"] > 6.0
+    assert c["sensitivity_peak"] < 2.0
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"k_d": 0.6}, {"k_d": 1.5}, {"c_d": 0.5}, {"c_d": 2.0}, {"vehicle_mass": 0.6}, {"vehicle_mass": 1.5},
+        {"J_ps": 0.7}, {"J_ps": 1.4},
+    ],
+)
+def test_robust_to_plant_changes(p, dz, change):
+    """The fixed controller stabilises the sampled loop (with the one-tick delay) when the
+    drive-shaft stiffness/damping, vehicle mass or power-source inertia are off. (Not robust
+    to c_d below ~20 % of the design value: the shaping filter inverts the G_22 zero k_d/c_d;
+    see docs/hinf_design.md.)"""
+    q = replace(p, **{k: getattr(p, k) * v for k, v in change.items()})
+    A, B, C, D, _E = reduced_state_space(q)
+    Gz = ct.c2d(ct.ss(A, B, C, D), hinf.TS_S, "zoh")
+    rho = hinf.spectral_radius(hinf.discrete_closed_loop(Gz, dz.Kd, 1))
+    print(change, f"rho = {rho:.6f}")
+    assert rho < 1.0
+
+
+def test_structured_runtime_equals_K(dz):
+    """The cascade the firmware runs (K_inf, weights, decoupler) is the same linear map as K."""
+    assert dz.checks["structured_equals_K"] < 1e-9
+
+
+def test_anti_windup_gains_move_integrators(dz):
+    """Back-calculation gains make each weight channel's clamped dynamics A - l C Schur with
+    the integrator moved to exp(-3 w_c Ts)."""
+    for sys_d, l in zip((dz.w_slip_d, dz.w_td_d), hinf.anti_windup_gains(dz)):
+        ev = np.abs(np.linalg.eigvals(np.asarray(sys_d.A) - l @ np.asarray(sys_d.C)))
+        assert np.max(ev) < 1.0
+        target = np.exp(-3 * 2 * np.pi * 5 * hinf.TS_S)
+        assert np.min(np.abs(ev - target)) < 1e-6
+
+
+def test_main_writes_reproducible_file(tmp_path, capsys):
+    """Running the tool twice gives identical matrices; the document names its source file
+    with the right sha256, Ts, limits and the I/O convention."""
+    out1, out2 = tmp_path / "a.json", tmp_path / "b.json"
+    assert hinf.main(["--params", str(PARAMS), "--out", str(out1), "--plots", ""]) == 0
+    assert hinf.main(["--params", str(PARAMS), "--out", str(out2), "--plots", str(tmp_path / "plots")]) == 0
+    printed = capsys.readouterr().out
+    assert "gamma_min" in printed and "spectral radius" in printed
+    d1, d2 = json.loads(out1.read_text()), json.loads(out2.read_text())
+    for key in ("A", "B", "C", "D", "structure", "gamma", "gamma_min", "Ts_s"):
+        assert d1[key] == d2[key], key
+    import hashlib
+
+    assert d1["schema"] == "brdct-hinf/1"
+    assert d1["source"]["sha256"] == hashlib.sha256(PARAMS.read_bytes()).hexdigest()
+    assert d1["Ts_s"] == 0.0005
+    assert d1["output_limits_Nm"] == {"T_ps": [-150.0, 150.0], "T_c2": [0.0, 150.0]}
+    assert [i["unit"] for i in d1["inputs"]] == ["rad/s", "Nm"]
+    assert (tmp_path / "plots" / "hinf_singular_values.png").stat().st_size > 1000
+
+
+def test_committed_file_is_current():
+    """The committed coefficient file matches a fresh synthesis from the committed
+    parameter file (regenerate with `brdct hinf` after changing [drivetrain])."""
+    doc = json.loads(GENERATED.read_text())
+    assert doc["source"]["sha256"] == __import__("hashlib").sha256(PARAMS.read_bytes()).hexdigest(), (
+        "params/bench_brdct.toml changed since the coefficients were generated"
+    )
+    dz = hinf.design(load_drivetrain_params(PARAMS))
+    np.testing.assert_allclose(np.array(doc["A"]), np.asarray(dz.Kd.A), rtol=1e-9, atol=1e-12)
+
+
+def test_bad_params_cli(tmp_path, capsys):
+    """A parameter file with a bad value gives exit code 2 and names the key."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text(PARAMS.read_text().replace("k_d_Nm_per_rad = ", "k_d_Nm_per_rad = -"))
+    assert hinf.main(["--params", str(bad), "--out", str(tmp_path / "x.json"), "--plots", ""]) == 2
+    assert "k_d_Nm_per_rad" in capsys.readouterr().err
