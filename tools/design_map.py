@@ -42,10 +42,11 @@ PAPER_G_INV = {0.3: 1.81, 0.5: 1.47}
 PAPER_TABLE2 = {"alpha_deg": 30.0, "G_at_mu_0_3": 8.87, "G_s_at_mu_0_3": 0.10}
 
 ETA_JUSTIFICATION = (
-    "eta is the ratio of the largest negative clutch torque the pack must hold (engine braking, "
-    "tie-up in the torque phase) to the largest positive one (T_c,inv,max = eta T_ps,max, sec 2.1); "
-    "0.3 is a typical drag/engine-braking torque of a gasoline engine against its peak torque and "
-    "is the value for which the paper's 30 deg choice is the smallest feasible angle.")
+    "eta = T_c,inv,max / T_ps,max (sec 2.1) is the ratio of the largest negative clutch torque the "
+    "pack must hold (engine braking / drag torque, tie-up in the torque phase) to the largest "
+    "positive one. The paper gives no value; engine drag torques of 10-30 % of the peak torque are "
+    "usual, and 0.3, the upper end, is the value for which the paper's 30 deg is the smallest "
+    "feasible angle (rounded up).")
 
 
 # --- geometry -------------------------------------------------------------------------------------
@@ -463,7 +464,7 @@ def _mu_range_arg(text: str) -> tuple[float, float]:
     try:
         return check_mu_range(lo, hi)
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
 
 
 def _alpha_arg(text: str) -> float:
