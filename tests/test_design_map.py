@@ -239,3 +239,13 @@ def test_cli_bad_arguments_exit_2_with_clear_error(tmp_path, capsys, argv):
     err = capsys.readouterr().err
     assert argv[0] in err and argv[1] in err
     assert not fig.exists()
+
+
+def test_cli_rejects_conventional_bench_file(capsys):
+    """The map needs the ball-ramp pack: the conventional bench file (G = G_s = 1, eq 10) is
+    refused with exit 2 and a message naming the variant."""
+    from plant_sim.params import VARIANT_FILES
+
+    rc = dmod.main(["--params", str(VARIANT_FILES["conventional"]), "--out", ""])
+    assert rc == 2
+    assert "'conventional' variant" in capsys.readouterr().err
