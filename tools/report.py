@@ -1,0 +1,467 @@
+"""``brdct report DIR``: a self-contained report of one bench run (Markdown + HTML).
+
+Writes into the run directory: ``report.md`` (with the figures as PNG files next to it),
+``report.html`` (the same content with the figures embedded, one file to mail around), and the
+``fig_*.png`` figures styled like the paper's (stacked panels over time, sub-panel letters,
+units on every axis). The tables put the simulation beside the paper's figures
+(tools.experiments). The configuration section lists variant, clock, bus, parameter file
+hashes and the package versions; the files section links the CAN log and signal recordings.
+"""
+from __future__ import annotations
+
+import base64
+import hashlib
+import html
+import json
+import platform
+import sys
+from importlib import metadata
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from tools import experiments as ex  # noqa: E402
+
+RPM_PER_RAD_S = 60.0 / (2.0 * np.pi)
+PACKAGES = ("numpy", "scipy", "python-can", "cantools", "control", "matplotlib")
+LINKED_FILES = (("can.blf", "CAN log (BLF)"), ("can.log", "CAN log (candump text)"),
+                ("plant_truth.csv", "plant ground truth, 0.5 ms"),
+                ("firmware_signals.csv", "firmware internal signals"),
+                ("firmware_events.jsonl", "firmware events"), ("result.json", "combined result"),
+                ("plant_summary.json", "plant summary"), ("firmware_summary.json", "firmware summary"))
+PARAM_FILES = ("bench_{variant}.toml", "firmware_{variant}.toml", "firmware_strategy.toml")
+
+# paper-like figure style: thin black axes, grid, serif text, MATLAB-like line colours
+STYLE = {"font.family": "serif", "font.size": 9, "axes.grid": True, "grid.alpha": 0.35,
+         "axes.linewidth": 0.8, "lines.linewidth": 1.2, "legend.fontsize": 7.5,
+         "legend.framealpha": 0.9, "savefig.dpi": 130,
+         "axes.prop_cycle": matplotlib.cycler(color=["#0072BD", "#D95319", "#EDB120", "#7E2F8E",
+                                                     "#77AC30", "#4DBEEE", "#A2142F"])}
+
+
+class ReportError(Exception):
+    """The run directory cannot be reported (message names the file and the problem)."""
+
+
+# ------------------------------------------------------------------------------------------
+# document model: a list of blocks rendered to Markdown and to HTML
+def _h(level: int, text: str):
+    return ("h", level, text)
+
+
+def _p(text: str):
+    return ("p", text)
+
+
+def _table(head: list[str], rows: list[list[str]]):
+    return ("table", head, rows)
+
+
+def _img(path: str, caption: str):
+    return ("img", path, caption)
+
+
+def _list(items: list[str]):
+    return ("list", items)
+
+
+def _render_md(blocks) -> str:
+    out = []
+    for b in blocks:
+        if b[0] == "h":
+            out.append("#" * b[1] + " " + b[2])
+        elif b[0] == "p":
+            out.append(b[1])
+        elif b[0] == "table":
+            out.append("| " + " | ".join(b[1]) + " |")
+            out.append("|" + "---|" * len(b[1]))
+            out.extend("| " + " | ".join(r) + " |" for r in b[2])
+        elif b[0] == "img":
+            out.append(f"![{b[2]}]({b[1]})\n\n*{b[2]}*")
+        elif b[0] == "list":
+            out.extend(f"- {i}" for i in b[1])
+        out.append("")
+    return "\n".join(out)
+
+
+def _md_inline_to_html(text: str) -> str:
+    """The little inline Markdown this report uses: [text](link) and `code`."""
+    import re
+    s = html.escape(text)
+    s = re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r'<a href="\2">\1</a>', s)
+    s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
+    return s
+
+
+def _render_html(blocks, out_dir: Path, title: str) -> str:
+    body = []
+    for b in blocks:
+        if b[0] == "h":
+            body.append(f"<h{b[1]}>{html.escape(b[2])}</h{b[1]}>")
+        elif b[0] == "p":
+            body.append(f"<p>{_md_inline_to_html(b[1])}</p>")
+        elif b[0] == "table":
+            head = "".join(f"<th>{html.escape(c)}</th>" for c in b[1])
+            rows = "".join("<tr>" + "".join(f"<td>{_md_inline_to_html(c)}</td>" for c in r) + "</tr>"
+                           for r in b[2])
+            body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>")
+        elif b[0] == "img":
+            data = base64.b64encode((out_dir / b[1]).read_bytes()).decode("ascii")
+            body.append(f'<figure><img src="data:image/png;base64,{data}" alt="{html.escape(b[2])}">'
+                        f"<figcaption>{html.escape(b[2])}</figcaption></figure>")
+        elif b[0] == "list":
+            body.append("<ul>" + "".join(f"<li>{_md_inline_to_html(i)}</li>" for i in b[1]) + "</ul>")
+    css = ("body{font-family:Georgia,serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}"
+           "table{border-collapse:collapse;margin:1em 0;font-size:90%}"
+           "th,td{border:1px solid #bbb;padding:3px 8px;text-align:left}th{background:#eee}"
+           "figure{margin:1em 0}img{max-width:100%}figcaption{font-style:italic;font-size:90%}"
+           "code{background:#f4f4f4;padding:0 3px}")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+            f"<style>{css}</style></head><body>{''.join(body)}</body></html>\n")
+
+
+# ------------------------------------------------------------------------------------------
+# figures
+def _panel_letters(axes) -> None:
+    for k, ax in enumerate(axes):
+        ax.text(0.005, 0.97, f"({chr(97 + k)})", transform=ax.transAxes, va="top", ha="left",
+                fontweight="bold")
+
+
+def _save(fig, out_dir: Path, name: str) -> str:
+    fig.tight_layout()
+    fig.savefig(out_dir / name)
+    plt.close(fig)
+    return name
+
+
+def _shade_shift(ax, t, win) -> None:
+    if win is not None:
+        i1 = min(win[1], t.size - 1)
+        ax.axvspan(t[win[0]], t[i1], color="0.85", alpha=0.5, lw=0)
+
+
+def _gapped(t: np.ndarray, *ys: np.ndarray):
+    """(t, ys...) with NaN rows inserted at time gaps (> 1.5 sample periods), so masked series
+    are drawn as separate pieces instead of straight lines across the gap."""
+    if t.size < 2:
+        return (t, *ys)
+    gaps = np.flatnonzero(np.diff(t) > 1.5 * np.median(np.diff(t))) + 1
+    return (np.insert(t, gaps, np.nan), *(np.insert(np.asarray(y, float), gaps, np.nan) for y in ys))
+
+
+def _fig_launch(out_dir: Path, tr: dict, series: dict, direction: int) -> list[tuple[str, str]]:
+    t = tr["time_s"]
+    g = "G" if direction > 0 else "G_{inv}"
+    with plt.rc_context(STYLE):
+        fig, axes = plt.subplots(4, 1, figsize=(7.0, 8.5), sharex=True)
+        ax = axes[0]
+        ax.plot(t, tr["w_ps"] * RPM_PER_RAD_S, label="power source")
+        ax.plot(t, tr["w_c1"] * RPM_PER_RAD_S, label="clutch 1")
+        ax.set_ylabel("speed [rpm]")
+        ax.legend(loc="center right")
+        ax = axes[1]
+        ax.plot(t, tr["T_ps"], label="power source torque")
+        ax.plot(t, tr["T_c1"], label="clutch 1 torque (sensor)")
+        ax.set_ylabel("torque [Nm]")
+        ax.legend(loc="center right")
+        ax = axes[2]
+        ax.plot(t, tr["mu1"], color="0.5", lw=0.8, label="true $\\mu$ (plant)")
+        if series.get("t") is not None:
+            est = np.where(series["mu_est"] > 0, series["mu_est"], np.nan)
+            tg, mu_g, est_g = _gapped(series["t"], series["mu"], est)
+            ax.plot(tg, mu_g, label="$\\mu = T_c/(R_c N)$ (eq 14 check)")
+            ax.plot(tg, est_g, "--", label="firmware $\\hat\\mu$")
+        ax.set_ylabel("$\\mu$ [-]")
+        ax.set_ylim(0.2, 0.6)
+        ax.legend(loc="lower right")
+        ax = axes[3]
+        if series.get("gain_pos_mu") is not None:
+            tg, gp, gf = _gapped(series["t"], series["gain_pos_mu"], series["gain_force"])
+            ax.plot(tg, gp, label=f"${g}$ by position and $\\mu$ (eq 33 left)")
+            ax.plot(tg, gf, lw=0.8, label=f"${g}$ by force and position (eq 33 right)")
+            ax.legend(loc="lower right")
+        ax.set_ylabel(f"${g}$ [-]")
+        ax.set_xlabel("time [s]")
+        _panel_letters(axes)
+        name = _save(fig, out_dir, "fig_launch.png")
+    what = "forward (Fig 15)" if direction > 0 else "backward (Figs 16-17)"
+    return [(name, f"Launch {what}: (a) speeds, (b) torques, (c) friction coefficient, (d) gain "
+                   "from compression start")]
+
+
+def _fig_upshift(out_dir: Path, tr: dict, fw: dict | None, series: dict) -> list[tuple[str, str]]:
+    t = tr["time_s"]
+    win = series.get("window")
+    lo = t[max(0, win[0] - 400)] if win else t[0]
+    hi = t[min(t.size - 1, win[1] + 600)] if win else t[-1]
+    figs = []
+    with plt.rc_context(STYLE):
+        fig, axes = plt.subplots(4, 1, figsize=(7.0, 9.0), sharex=True)
+        ax = axes[0]
+        for col, lab in (("w_ps", "power source"), ("w_c1", "clutch 1"), ("w_c2", "clutch 2")):
+            ax.plot(t, tr[col] * RPM_PER_RAD_S, label=lab)
+        ax.set_ylabel("speed [rpm]")
+        ax.legend(loc="upper left", bbox_to_anchor=(0.05, 1.0))
+        for k, ax in ((1, axes[1]), (2, axes[2])):
+            ax.plot(t, tr[f"T_c{k}"], color="k", label=f"torque sensor $T_{{c{k}}}$")
+            ax.plot(t, tr[f"T{k}_est_mufree"], "--", label="$\\mu$-free model (eq 15)")
+            ax.plot(t, tr[f"T{k}_est_conv"], ":", label="conventional model (eq 34)")
+            ax.set_ylabel(f"clutch {k} torque [Nm]")
+            ax.legend(loc="upper right")
+            band = np.concatenate([tr[f"T_c{k}"][win[0]:win[1]]]) if win else tr[f"T_c{k}"]
+            if band.size:
+                ax.set_ylim(min(-5.0, band.min() - 10), max(10.0, band.max() + 15))
+        ax = axes[3]
+        ax.plot(t, tr["mu1"], label="true $\\mu_1$")
+        ax.plot(t, tr["mu2"], label="true $\\mu_2$")
+        ax.plot(t, np.where(tr["mu2_est"] > 0, tr["mu2_est"], np.nan), "--", label="firmware $\\hat\\mu_2$")
+        ax.set_ylabel("$\\mu$ [-]")
+        ax.set_ylim(0.2, 0.6)
+        ax.legend(loc="lower right")
+        ax.set_xlabel("time [s]")
+        for ax in axes:
+            _shade_shift(ax, t, win)
+            ax.set_xlim(lo, hi)
+        _panel_letters(axes)
+        figs.append((_save(fig, out_dir, "fig_upshift.png"),
+                     "Up-shift (Fig 18): (a) speeds, (b) clutch-1 and (c) clutch-2 torque, sensor vs "
+                     "inverse actuator models, (d) friction coefficients; shaded: shift window"))
+        fig, axes = plt.subplots(3, 1, figsize=(7.0, 6.5), sharex=True)
+        ax = axes[0]
+        for k in (1, 2):
+            ax.plot(t, tr[f"T{k}_est_mufree"] - tr[f"T_c{k}"], label=f"clutch {k}, $\\mu$-free")
+            ax.plot(t, tr[f"T{k}_est_conv"] - tr[f"T_c{k}"], ":", label=f"clutch {k}, conventional")
+        ax.set_ylabel("model error [Nm]")
+        ax.legend(loc="upper right", ncol=2)
+        if win:
+            err = np.concatenate([tr[f"T{k}_est_{m}"][win[0]:win[1]] - tr[f"T_c{k}"][win[0]:win[1]]
+                                  for k in (1, 2) for m in ("mufree", "conv")])
+            if err.size:
+                ax.set_ylim(max(err.min(), -60) - 5, min(err.max(), 60) + 5)
+        ax = axes[1]
+        ax.plot(t, tr["T_d"], color="k", label="drive torque (sensor)")
+        if fw is not None and "ref_Td" in fw:
+            ref = np.where(fw["ref_Td"] != 0, fw["ref_Td"], np.nan)
+            ax.plot(fw["time_s"], ref, "--", label="H$_\\infty$ reference")
+            ax.plot(fw["time_s"], fw["Td_est"], ":", label="firmware estimate")
+        ax.set_ylabel("drive torque [Nm]")
+        ax.legend(loc="upper right")
+        ax = axes[2]
+        ax.plot(t, series["jerk"], label="jerk")
+        ax.set_ylabel("jerk [m/s$^3$]")
+        ax.set_xlabel("time [s]")
+        for ax in axes:
+            _shade_shift(ax, t, win)
+            ax.set_xlim(lo, hi)
+        _panel_letters(axes)
+        figs.append((_save(fig, out_dir, "fig_upshift_errors.png"),
+                     "Up-shift: (a) torque error of the inverse actuator models (Fig 18 d), (b) drive "
+                     "torque vs the inertia-phase reference, (c) vehicle jerk"))
+    return figs
+
+
+def _fig_tieup(out_dir: Path, runs: dict) -> list[tuple[str, str]]:
+    """runs: variant -> (truth, series, metrics)."""
+    order = [v for v in ("conventional", "brdct") if v in runs]
+    label = {"conventional": "Conv. DCT", "brdct": "BR-DCT"}
+    comfort = ex.COMFORT_JERK_MPS3
+    colour = {"conventional": "#0072BD", "brdct": "#D95319"}
+    t_end = 1.5
+    with plt.rc_context(STYLE):
+        fig, axes = plt.subplots(4, 1, figsize=(7.0, 9.0), sharex=True)
+        for v in order:
+            tr, series, m = runs[v]
+            t = tr["time_s"]
+            win = series["window"]
+            tt = t - t[win[0]] + 1.0          # paper: shift command at 1 s
+            t_end = max(t_end, float(tt[-1]))
+            c = colour[v]
+            axes[0].plot(tt, tr["T_c1"], color=c, label=f"{label[v]} clutch 1")
+            axes[0].plot(tt, tr["T_c2"], "--", color=c, label=f"{label[v]} clutch 2")
+            axes[1].plot(tt, tr["T_d"], color=c, label=label[v])
+            st = series["settling"]
+            axes[1].axhline(st["final_value"], color=c, lw=0.6, ls=":")
+            axes[1].axvline(1.0 + st["settling_s"], color=c, lw=0.8, ls="--")
+            axes[2].plot(tt, series["jerk"], color=c, label=label[v])
+            axes[3].plot(tt, tr["w_ps"] * RPM_PER_RAD_S, color=c, label=f"{label[v]} power source")
+            axes[3].plot(tt, tr["w_c2"] * RPM_PER_RAD_S, ":", color=c, label=f"{label[v]} clutch 2")
+            comfort = m.get("comfort_jerk_limit_mps3") or comfort
+        for y in (comfort, -comfort):
+            axes[2].axhline(y, color="r", lw=0.8, ls="--")
+        axes[2].text(0.99, 0.04, f"comfort limit $\\pm${comfort:g} m/s$^3$", transform=axes[2].transAxes,
+                     ha="right", va="bottom", color="r", fontsize=7.5)
+        axes[0].set_ylabel("clutch torque [Nm]")
+        axes[1].set_ylabel("drive torque [Nm]")
+        axes[2].set_ylabel("jerk [m/s$^3$]")
+        axes[3].set_ylabel("speed [rpm]")
+        for ax in axes:
+            ax.set_xlim(0.7, t_end + 0.02)
+            ax.legend(loc="upper right", ncol=2)
+        axes[2].set_ylim(-1.4 * comfort, 1.4 * comfort)
+        axes[-1].set_xlabel("time from shift command + 1 s [s]")
+        _panel_letters(axes)
+        name = _save(fig, out_dir, "fig_tieup.png")
+    return [(name, "Tie-up (Figs 19-20): (a) clutch torques, (b) drive torque with final value (dotted) "
+                   "and 25 % settling time (dashed), (c) jerk with the comfort limit, (d) power-source speed")]
+
+
+# ------------------------------------------------------------------------------------------
+def _versions() -> list[list[str]]:
+    rows = [["python", platform.python_version()]]
+    for pkg in PACKAGES:
+        try:
+            rows.append([pkg, metadata.version(pkg)])
+        except metadata.PackageNotFoundError:
+            rows.append([pkg, "not installed"])
+    return rows
+
+
+def _param_hashes(variant: str) -> list[list[str]]:
+    rows = []
+    for pattern in PARAM_FILES:
+        p = ex.REPO_ROOT / "params" / pattern.format(variant=variant)
+        if p.exists():
+            rows.append([f"`params/{p.name}`", hashlib.sha256(p.read_bytes()).hexdigest()[:16]])
+    return rows
+
+
+def _load_result(out_dir: Path) -> dict:
+    rpath = out_dir / "result.json"
+    if rpath.exists():
+        try:
+            return json.loads(rpath.read_text())
+        except ValueError as exc:
+            raise ReportError(f"{rpath}: not valid JSON ({exc})") from None
+    ppath = out_dir / "plant_summary.json"
+    if ppath.exists():
+        plant = json.loads(ppath.read_text())
+        return {"scenario": plant.get("scenario"), "variant": plant.get("variant", "brdct"),
+                "clock": plant.get("clock"), "plant": plant, "success": plant.get("success")}
+    raise ReportError(f"{out_dir}: neither result.json nor plant_summary.json (not a bench output directory)")
+
+
+def write_report(out_dir) -> Path:
+    """Write report.md, report.html and fig_*.png into ``out_dir``; returns the report.md path.
+
+    Raises ReportError naming the file when the directory holds no readable bench run.
+    """
+    out_dir = Path(out_dir)
+    if not out_dir.is_dir():
+        raise ReportError(f"{out_dir}: no such directory")
+    result = _load_result(out_dir)
+    scenario = result.get("scenario")
+    variant = result.get("variant", "brdct")
+    try:
+        analysis, series = ex.analyse_series(out_dir, result)
+        run = ex.load_run(out_dir)
+    except (OSError, ValueError, KeyError) as exc:
+        raise ReportError(f"{out_dir}: cannot analyse the recordings: {exc}") from None
+    analysis = ex._clean(analysis)
+    plant = result.get("plant", {})
+    title = f"BR-DCT bench run: {scenario} ({variant})"
+    blocks = [_h(1, title)]
+    status = "succeeded" if result.get("success") else "FAILED"
+    blocks.append(_p(f"Run {status}: {plant.get('reason', 'no plant summary')}. "
+                     f"Simulated {plant.get('sim_time_s', float('nan')):.3f} s in "
+                     f"{result.get('wall_time_s', float('nan')):.1f} s wall time. "
+                     f"{analysis.get('paper_note', '')}."))
+    if "error" in analysis:
+        blocks.append(_p(f"Analysis error: {analysis['error']}"))
+    # figures
+    figs: list[tuple[str, str]] = []
+    if scenario in ("launch-forward", "launch-backward") and series:
+        figs = _fig_launch(out_dir, run.truth, series, +1 if scenario == "launch-forward" else -1)
+    elif scenario in ("upshift-validation", "demo", "e2e") and series:
+        figs = _fig_upshift(out_dir, run.truth, run.firmware, series)
+    elif scenario == "tieup" and series:
+        runs = {variant: (run.truth, series, analysis.get(variant, {}))}
+        other = "conventional" if variant == "brdct" else "brdct"
+        sib = out_dir.parent / f"tieup-{other}"
+        if (sib / "plant_truth.csv").exists():
+            try:
+                sres = json.loads((sib / "result.json").read_text())
+                sa, ss = ex.analyse_series(sib, sres)
+                runs[other] = (ex.load_run(sib).truth, ss, sa.get(other, {}))
+            except (OSError, ValueError, KeyError):
+                pass
+        figs = _fig_tieup(out_dir, runs)
+    # tables
+    rows = analysis.get("comparison", [])
+    if rows:
+        blocks.append(_h(2, "Simulation beside the paper"))
+        blocks.append(_p("Paper values are the authors' hardware-bench measurements "
+                         "(`../shared/paper/reported.toml`); for the launch experiments they are the "
+                         "expected ranges for mu in 0.3-0.5. Nothing was tuned to match them."))
+        blocks.append(_table(["Table", "Model/variant", "Quantity", "Simulation", "Paper", "Sim - paper",
+                              "Rel. diff"],
+                             [[r["table"], r.get("group") or "", r["quantity"], ex._fmt(r["sim"]),
+                               ex._fmt(r["paper"]), ex._fmt(r["abs_diff"]),
+                               "-" if r["rel_diff"] is None else f"{100 * r['rel_diff']:+.0f} %"]
+                              for r in rows]))
+    for name, caption in figs:
+        blocks.append(_img(name, caption))
+    blocks.append(_h(2, "All figures of the analysis"))
+    flat = []
+    for k, v in analysis.items():
+        if k == "comparison":
+            continue
+        if isinstance(v, dict):
+            flat += [[f"{k}.{kk}", _cell(vv)] for kk, vv in v.items()]
+        else:
+            flat.append([k, _cell(v)])
+    blocks.append(_table(["Key", "Value"], flat))
+    # configuration
+    blocks.append(_h(2, "Configuration"))
+    cfg = [["scenario", str(scenario)], ["variant", str(variant)], ["clock", str(result.get("clock"))],
+           ["bus", f"{result.get('bus')} : {result.get('channel')}"],
+           ["plant exit / firmware exit", f"{result.get('plant_exit')} / {result.get('firmware_exit')}"]]
+    blocks.append(_table(["Setting", "Value"], cfg))
+    hashes = _param_hashes(variant)
+    if hashes:
+        blocks.append(_p("Parameter files (sha256 prefix at report time):"))
+        blocks.append(_table(["File", "sha256"], hashes))
+    blocks.append(_table(["Package", "Version"], _versions()))
+    # files
+    blocks.append(_h(2, "Files"))
+    blocks.append(_list([f"[{name}]({name}) - {what}" for name, what in LINKED_FILES
+                         if (out_dir / name).exists()]))
+    md_path = out_dir / "report.md"
+    md_path.write_text(_render_md(blocks))
+    (out_dir / "report.html").write_text(_render_html(blocks, out_dir, title))
+    return md_path
+
+
+def _cell(v) -> str:
+    if isinstance(v, float):
+        return ex._fmt(v)
+    if isinstance(v, list):
+        return ", ".join(_cell(x) for x in v)
+    return "-" if v is None else str(v)
+
+
+def main(argv=None) -> int:
+    """``brdct report DIR``: exit 0 with the report path, 2 with one line for a bad directory."""
+    import argparse
+    ap = argparse.ArgumentParser(prog="brdct report", description=__doc__.split("\n\n")[0])
+    ap.add_argument("dir", help="bench output directory (e.g. out/upshift-validation-brdct)")
+    args = ap.parse_args(argv)
+    out_dir = Path(args.dir)
+    try:
+        path = write_report(out_dir)
+    except ReportError as exc:
+        print(f"brdct report: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"brdct report: {out_dir}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    print(f"report: {path} (and {path.with_suffix('.html').name})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
