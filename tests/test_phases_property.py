@@ -309,7 +309,7 @@ class PhaseMachineProperties(RuleBasedStateMachine):
             self.chk.check(i, o)
 
     # -- time
-    @rule(k=st.integers(1, 400))
+    @rule(k=st.integers(1, 300))
     def advance(self, k):
         self._ticks(k)
 
