@@ -447,6 +447,11 @@ def analyse_upshift(run: RunData, variant: str, paper: dict | None) -> tuple[dic
     for model in models:
         for key, q in (("rms_error_nm", "RMS error [Nm]"), ("max_error_nm", "Maximum error [Nm]")):
             rows.append(compare("Table 3", q, key, out[model][key], out[model][f"{key}_paper"], model))
+    for model in models:
+        for key, q in (("rms_error_nm", "RMS error, slipping samples only [Nm]"),
+                       ("max_error_nm", "Maximum error, slipping samples only [Nm]")):
+            slip_key = key.replace("_nm", "_slipping_nm")
+            rows.append(compare("Table 3", q, slip_key, out[model][slip_key], out[model][f"{key}_paper"], model))
     # relative reduction of the RMS error, mu-free vs conventional (paper: 48 %)
     rb, rc = out["brdct"]["rms_error_nm"], out["conventional"]["rms_error_nm"]
     out["rms_reduction"] = (1.0 - rb / rc) if (rb is not None and rc) else None
