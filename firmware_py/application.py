@@ -121,6 +121,7 @@ class TcuApplication:
         self.act1_mu = ClutchActuatorController(cal, 1, inverse_model="position_mu", observer=self.obs1)
         self.a1 = self.act1
         self.a2 = self.act2
+        self.mu_hold = cal.friction_model.mu_design_min
         # --- supervision and shift control
         self.faults = FaultMonitor(strategy, tick_s)
         self.pm = PhaseMachine(limits or PhaseLimits(max_gear=2))
@@ -229,15 +230,20 @@ class TcuApplication:
 
     # ------------------------------------------------------------------------------------
     def _select_controllers(self, phase: int) -> None:
-        """Tie-up experiment (sec 3.4): the on-coming clutch runs the mu-based inverse model with
-        the injected MuModelError. Switched only while both clutches are open."""
+        """Tie-up experiment (sec 3.4): the mu uncertainty is added to the actuator models used
+        in torque-phase control. The on-coming clutch runs the mu-based inverse model with the
+        injected MuModelError (both variants); the off-going clutch keeps its variant's model,
+        which is mu-free on the BR-DCT (eq 15, unaffected) and eq 34 with the same mu error on the
+        conventional pack. Switched only while both clutches are open."""
         if phase == _PH_INIT or phase == _PH_NEUTRAL or phase == _PH_FAULT:
-            tie = self.experiment_id == EXP_TIEUP and self.mu_model_error != 0.0
+            err = self.mu_model_error
+            tie = self.experiment_id == EXP_TIEUP and err != 0.0 and -0.9 <= err <= 0.9
             self.a2 = self.act2_mu if tie else self.act2
             self.a1 = self.act1
-            err = self.mu_model_error
-            if -0.9 <= err <= 0.9:
-                self.act2_mu.set_mu_model_error(err)
+            e = err if tie else 0.0
+            self.act2_mu.set_mu_model_error(e)
+            self.act1.set_mu_model_error(e)
+            self.act2.set_mu_model_error(e)
 
     def _clutch_command(self, ctrl: ClutchActuatorController, role: int, is_oncoming: bool,
                         phase_time: float) -> None:
@@ -247,7 +253,12 @@ class TcuApplication:
         if role == _OPEN or role == _RELEASE:
             ctrl.set_open()
         elif role == _HOLD:
-            ctrl.set_hold_closed()
+            hold = s.hold_torque_margin * (demand if demand > s.hold_torque_min_Nm else s.hold_torque_min_Nm)
+            if self.is_brdct:
+                ctrl.set_force_rate_limit(0.0)
+                ctrl.set_force(self._hold_force(ctrl.maps, hold))
+            else:
+                ctrl.set_torque(hold)
         elif role == _SLIP_LAUNCH:
             r = phase_time / s.launch_torque_ramp_s
             ctrl.set_torque(s.launch_torque_margin * demand * (r if r < 1.0 else 1.0))
@@ -276,6 +287,14 @@ class TcuApplication:
                 ctrl.set_force(s.experiment_force_max_forward_N)
         else:
             ctrl.set_open()
+
+    def _hold_force(self, maps, torque_Nm: float) -> float:
+        """Force-sensor target [N] that gives slip capacity torque_Nm at mu_design_min (eqs 8/9):
+        N = T / (mu R_c), F_a = (N + G_s F_s) / G at the q where the cushion gives N."""
+        mu = self.mu_hold
+        n = torque_Nm / (mu * maps.R_c)
+        q = maps.q_from_normal_force(n)
+        return maps.actuator_force_model(q, mu) / maps.force_lever
 
     def _on_phase_entry(self, phase: int) -> None:
         pout = self.pout

@@ -32,6 +32,8 @@ class ShiftStrategy:
     inertia_phase_duration_s: float
     open_loop_ip_margin: float      # without H-inf: on-coming torque = (1 + margin) * driver torque
     lockup_torque_margin: float
+    hold_torque_margin: float       # engaged clutch capacity = margin * max(driver torque, min)
+    hold_torque_min_Nm: float
     # experiments (launch forward / backward, sec 3.3.1/3.3.2)
     experiment_force_max_forward_N: float
     experiment_force_max_backward_N: float
@@ -68,7 +70,9 @@ def load_strategy(path: str | Path) -> ShiftStrategy:
               torque_phase_ramp_s=s.positive("torque_phase_ramp_s", maximum=0.9),
               inertia_phase_duration_s=s.positive("inertia_phase_duration_s", maximum=1.4),
               open_loop_ip_margin=s.number("open_loop_ip_margin", minimum=0.0, maximum=2.0),
-              lockup_torque_margin=s.number("lockup_torque_margin", minimum=1.0, maximum=5.0))
+              lockup_torque_margin=s.number("lockup_torque_margin", minimum=1.0, maximum=5.0),
+              hold_torque_margin=s.number("hold_torque_margin", minimum=1.05, maximum=5.0),
+              hold_torque_min_Nm=s.positive("hold_torque_min_Nm"))
     s.finish()
     e = Section(data, src, "experiment")
     ex = dict(experiment_force_max_forward_N=e.positive("force_max_forward_N", maximum=2000.0),
