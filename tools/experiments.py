@@ -169,7 +169,7 @@ def vehicle_jerk(t: np.ndarray, w_wheel: np.ndarray, wheel_radius_m: float,
     The wheel speed w_v [rad/s] is first low-passed with a zero-phase Butterworth filter
     (scipy sosfiltfilt, ``order`` per pass, ``cutoff_hz``; None = unfiltered), then
     differentiated twice with second-order central differences (numpy.gradient). Why filter:
-    differentiating twice multiplies a component at f by (2 pi f)^3, so the stick/slip torque
+    differentiating twice multiplies a component at f by (2 pi f)^2, so the stick/slip torque
     steps and the actuator mode (~25 Hz) would dominate an unfiltered jerk through the 0.5 ms
     sampling, not through anything a passenger feels; longitudinal shift-shock evaluation looks
     at the drive-line shuffle band (2-6 Hz here). 10 Hz with 4th order, applied forwards and
