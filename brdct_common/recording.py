@@ -341,3 +341,18 @@ def decode_log(path: str | os.PathLike, db: Any, max_problems: int = 20) -> Deco
     for name, cols in columns.items():
         result.messages[name] = {sig: np.asarray(vals, dtype=float) for sig, vals in cols.items()}
     return result
+
+
+def export_decoded_csv(log_path: str | os.PathLike, db: Any, out_dir: str | os.PathLike) -> list:
+    """Decode a recording and write one columnar CSV per message (``<out_dir>/<MESSAGE>.csv``,
+    ``timestamp_s`` first, physical values in DBC units). Returns the paths written."""
+    decoded = decode_log(log_path, db)
+    os.makedirs(out_dir, exist_ok=True)
+    written = []
+    for name, cols in decoded.messages.items():
+        path = os.path.join(os.fspath(out_dir), f"{name}.csv")
+        names = list(cols)
+        data = np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
+        np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.9g")
+        written.append(path)
+    return written

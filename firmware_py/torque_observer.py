@@ -162,7 +162,10 @@ class ClutchTorqueObserver:
         self.N = n
         self.F_s = f_s
         if self.has_mu_free:
-            t = m.rb_tan * n - f_a * m.force_arm(q) + f_s * m.spring_arm(q)      # eq 15
+            # eq 15; without disk compression (N = 0) the pack transmits nothing, while eq 15
+            # would report F_s S - F_a K, which is not a torque when the actuator rests on its
+            # end stop (the stop, not the sensor, then takes the spring force)
+            t = m.rb_tan * n - f_a * m.force_arm(q) + f_s * m.spring_arm(q) if n > 0.0 else 0.0
             self.T_mufree = t
             self.mu_est = t / (m.R_c * n) if n >= self.N_min else 0.0           # eq 14
         mu_tab = self.mu_table(x_r)

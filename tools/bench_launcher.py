@@ -102,6 +102,15 @@ def run_bench(scenario: str, out: Path, *, bus: str = "auto", channel: str | Non
         p = out / name
         if p.exists():
             result[name.split("_")[0]] = json.loads(p.read_text())
+    if (out / "can.log").exists():
+        # decoded signals as a columnar file per message, for tools that do not read DBCs
+        from brdct_common.dbc import load_database
+        from brdct_common.recording import export_decoded_csv
+        try:
+            result["decoded_signals"] = [os.path.basename(p) for p in
+                                         export_decoded_csv(out / "can.log", load_database(), out / "can_signals")]
+        except Exception as exc:  # a truncated log after Ctrl-C must not lose the rest
+            result["decoded_signals_error"] = f"{type(exc).__name__}: {exc}"
     result["plant_stderr_tail"] = plant_log[-20:]
     result["firmware_stderr_tail"] = fw_err.splitlines()[-20:]
     plant = result.get("plant", {})
