@@ -18,6 +18,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
+from brdct_common.transport import BUS_KINDS
 from tools import experiments as ex
 
 RUNS = (("upshift-validation", "brdct"), ("tieup", "brdct"), ("tieup", "conventional"),
@@ -200,7 +201,8 @@ def write_index(out_root: Path, results: dict, tables: dict, extra: list[str]) -
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="brdct demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/demo", help="output root (default out/demo)")
-    ap.add_argument("--bus", default="auto", help="bus kind for every run (default auto)")
+    ap.add_argument("--bus", default="auto", choices=[b for b in BUS_KINDS if b != "virtual"],
+                    help="bus kind for every run (default auto: vcan0 if present, else brdct_unix)")
     ap.add_argument("--clock", default="lockstep", choices=("lockstep", "realtime"))
     ap.add_argument("--jobs", type=int, default=max(1, min(len(RUNS), (os.cpu_count() or 2) // 2)),
                     help="runs in parallel (each is two processes; default: half the cores)")
