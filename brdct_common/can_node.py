@@ -27,7 +27,9 @@ class CanNode:
     """Frames in and out for one node. ``bus`` is any python-can bus.
 
     tx_filter: optional object with ``on_tx(msg) -> bool`` (fault injection on the way out;
-    False drops the frame). rx_filter likewise with ``on_rx(msg) -> bool``.
+    False drops the frame). rx_filter likewise with ``on_rx(msg) -> bool``. A filter that holds
+    frames (brdct_common.bus_faults) also has ``service(now_s, node)``; set
+    ``tx_filter_service``/``rx_filter_service`` and drain() calls it once per tick.
     """
 
     def __init__(self, bus: can.BusABC, node: str, db=None, recorder=None):
@@ -39,6 +41,8 @@ class CanNode:
         self.recorder = recorder
         self.tx_filter = None
         self.rx_filter = None
+        self.tx_filter_service = False  # True: drain() calls tx_filter.service(now_s, node) per tick
+        self.rx_filter_service = False
         self.plant_tick_id = self.codebook[LOCKSTEP_PLANT_TICK].frame_id
         self.tcu_done_id = self.codebook[LOCKSTEP_TCU_DONE].frame_id
         self._plant_tick = self.codebook[LOCKSTEP_PLANT_TICK]
@@ -50,7 +54,7 @@ class CanNode:
         self.tx_errors = 0
         self.rx_frames = 0
         self.last_tx_error = ""
-        self.virtual_time = False      # lockstep: stamp received frames with the virtual time
+        self.virtual_time = False      # stamp received frames with the loop clock (lockstep: virtual time)
 
     def codec(self, name: str) -> MessageCodec:
         return self.codebook[name]
@@ -121,6 +125,10 @@ class CanNode:
         """Process every frame already received (non-blocking). Returns the count."""
         n = 0
         bus = self.bus
+        if self.tx_filter is not None and self.tx_filter_service:
+            self.tx_filter.service(now_s, self)      # fault injection: release held frames
+        if self.rx_filter is not None and self.rx_filter_service:
+            self.rx_filter.service(now_s, self)
         while True:
             msg = bus.recv(0.0)
             if msg is None:

@@ -67,7 +67,7 @@ def main(argv=None) -> int:
         print(f"brdct firmware: {exc}", file=sys.stderr)
         return 3
     node = CanNode(bus, "TCU")
-    node.virtual_time = args.clock == "lockstep"
+    node.virtual_time = True   # one time base (the loop clock) for every recorded frame
     try:
         app = build_application(args.variant, node, args.calibration, args.strategy, args.coefficients)
     except (ParamError, ValueError, OSError) as exc:

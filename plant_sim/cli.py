@@ -36,6 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default=None, help="output directory for recordings and summary")
     ap.add_argument("--record", default="blf,log", help="CAN log formats (blf, asc, log), comma separated")
     ap.add_argument("--max-seconds", type=float, default=None, help="stop after this simulated time")
+    ap.add_argument("--realtime-setup", action="store_true",
+                    help="try SCHED_FIFO, CPU affinity, mlockall, frozen GC (reports what it could set)")
+    ap.add_argument("--cpu", type=int, action="append", default=None, help="CPU for affinity (repeatable)")
     ap.add_argument("--quiet", action="store_true")
     return ap
 
@@ -82,10 +85,15 @@ def main(argv=None) -> int:
         formats = tuple(f.strip() for f in args.record.split(",") if f.strip())
         recorder = CanRecorder(out, basename="can", formats=formats)
     node = CanNode(bus, "BENCH", recorder=recorder)
-    node.virtual_time = args.clock == "lockstep"
+    node.virtual_time = True   # one time base (the loop clock) for every recorded frame
     max_ticks = int(args.max_seconds / params.integration.tick_s) if args.max_seconds else None
     proc = PlantProcess(Bench(params), scenario, node,
                         PlantConfig(clock=args.clock, out_dir=out, max_ticks=max_ticks))
+
+    if args.realtime_setup:
+        from brdct_common.realtime import configure_realtime
+        for line in configure_realtime(priority=45, cpus=args.cpu).lines():
+            print(f"brdct plant: realtime: {line}", file=sys.stderr)
 
     def progress(t, sc):
         if not args.quiet:

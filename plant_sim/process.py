@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -275,6 +276,7 @@ class PlantProcess:
                     clock.wait()
         except Exception as exc:  # reported in the summary, recordings still flushed below
             error = f"{type(exc).__name__}: {exc}"
+            traceback.print_exc()
             self.scenario.finish(b.t, False, error)
             self.mode = PLANT_FAULT
         finally:

@@ -54,6 +54,7 @@ def run_bench(scenario: str, out: Path, *, bus: str = "auto", channel: str | Non
               *(extra_plant or [])]
     if clock == "realtime":
         fw_cmd.append("--realtime-setup")
+        pl_cmd.append("--realtime-setup")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     t0 = time.monotonic()
     fw = subprocess.Popen(fw_cmd, env=env, stderr=subprocess.PIPE, text=True)
