@@ -94,3 +94,18 @@ def test_report_cli_non_bench_directory_exits_2_with_one_line(tmp_path):
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "result.json" in proc.stderr
     assert not (tmp_path / "report.md").exists()
+
+
+def test_report_of_a_run_without_recorded_rows_says_why(tieup_run, tmp_path):
+    """A run interrupted before its first truth row still gets a report (no figures) that
+    names the empty recording, and analyse_run returns an error instead of raising."""
+    out, _ = tieup_run
+    (tmp_path / "result.json").write_text((out / "result.json").read_text())
+    header = (out / "plant_truth.csv").read_text().splitlines()[0]
+    (tmp_path / "plant_truth.csv").write_text(header + "\n")
+    path = report.write_report(tmp_path)
+    text = path.read_text()
+    assert "plant_truth.csv: only 0 rows recorded" in text
+    assert "![" not in text
+    a = ex.analyse_run(tmp_path, json.loads((tmp_path / "result.json").read_text()))
+    assert "only 0 rows" in a["error"]

@@ -348,7 +348,9 @@ def _load_result(out_dir: Path) -> dict:
 def write_report(out_dir) -> Path:
     """Write report.md, report.html and fig_*.png into ``out_dir``; returns the report.md path.
 
-    Raises ReportError naming the file when the directory holds no readable bench run.
+    Raises ReportError naming the file when the directory is missing or holds no bench run
+    (neither result.json nor plant_summary.json). A run whose recordings cannot be analysed
+    (failed, interrupted) gets a report without figures that says why.
     """
     out_dir = Path(out_dir)
     if not out_dir.is_dir():
@@ -360,7 +362,8 @@ def write_report(out_dir) -> Path:
         analysis, series = ex.analyse_series(out_dir, result)
         run = ex.load_run(out_dir)
     except (OSError, ValueError, KeyError) as exc:
-        raise ReportError(f"{out_dir}: cannot analyse the recordings: {exc}") from None
+        # a failed or interrupted run still gets its report: configuration, reason, files
+        analysis, series, run = {"error": f"cannot analyse the recordings: {exc}"}, {}, None
     analysis = ex._clean(analysis)
     plant = result.get("plant", {})
     title = f"BR-DCT bench run: {scenario} ({variant})"
