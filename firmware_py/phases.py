@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 from enum import IntEnum
+from types import MappingProxyType
 
 __all__ = [
     "Phase",
@@ -189,7 +190,7 @@ _PS_HINF = int(PsRole.HINF)
 _PS_SPEED = int(PsRole.SPEED_CONTROL)
 
 #: Phases with a finite time limit (field of :class:`PhaseLimits` giving it).
-TIMED_PHASES = {
+TIMED_PHASES = MappingProxyType({
     Phase.INIT: "init_s",
     Phase.LAUNCH: "launch_s",
     Phase.PRESELECT: "preselect_s",
@@ -197,7 +198,7 @@ TIMED_PHASES = {
     Phase.INERTIA_PHASE: "inertia_phase_s",
     Phase.LOCKUP: "lockup_s",
     Phase.EXPERIMENT: "experiment_s",
-}
+})
 
 _P = Phase
 #: The transition table: (from_phase, guard_name, to_phase, action_name).
