@@ -372,7 +372,7 @@ def write_report(out_dir) -> Path:
     blocks.append(_p(f"Run {status}: {plant.get('reason', 'no plant summary')}. "
                      f"Simulated {plant.get('sim_time_s', float('nan')):.3f} s in "
                      f"{result.get('wall_time_s', float('nan')):.1f} s wall time. "
-                     f"{analysis.get('paper_note', '')}."))
+                     f"{analysis.get('paper_note', 'no paper values').capitalize()}."))
     if "error" in analysis:
         blocks.append(_p(f"Analysis error: {analysis['error']}"))
     # figures
