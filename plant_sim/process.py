@@ -15,7 +15,7 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from brdct_common.can_node import CanNode
+from brdct_common.can_node import CanNode, LockstepTimeout
 from brdct_common.clock import DeadlineMonitor, LockstepClock, RealTimeClock
 from brdct_common.recording import SignalRecorder
 
@@ -89,6 +89,8 @@ class PlantProcess:
         if config.out_dir is not None and config.record_truth:
             self.truth = SignalRecorder(Path(config.out_dir) / "plant_truth.csv", TRUTH_COLUMNS)
         self.gear_rejects = 0
+        # fault injection (issue 6): a scenario may carry a plant_sim.fault_injection.FaultSchedule
+        self.fault_schedule = getattr(scenario, "fault_schedule", None)
 
     # ------------------------------------------------------------------------------------
     def _send_periodic(self, tick: int, t: float) -> None:
@@ -240,6 +242,8 @@ class PlantProcess:
         self._apply_commands()
         self._check_gear_commands()
         self._update_fw_view()
+        if self.fault_schedule is not None:
+            self.fault_schedule.update(t, b, self.sensors, self.fw)
         self.scenario.update(t, b, self.fw)
         b.step()
         self._record(t)
@@ -264,8 +268,10 @@ class PlantProcess:
                 if stop:
                     break
                 if lockstep:
-                    node.wait_tcu_done(tick, t, self.cfg.startup_timeout_s if tick == 0
-                                       else self.cfg.lockstep_timeout_s)
+                    if tick == 0:
+                        self._wait_first_answer(t)
+                    else:
+                        node.wait_tcu_done(tick, t, self.cfg.lockstep_timeout_s)
                 else:
                     node.drain(t)
                 self.end_tick(tick, 0.0 if lockstep else clock.last_lateness_s)
@@ -283,6 +289,20 @@ class PlantProcess:
             if self.truth is not None:
                 self.truth.close()
         return self.finish(tick, error, time.monotonic() - t_wall0)
+
+    def _wait_first_answer(self, t: float) -> None:
+        """The firmware may attach to the bus after our first tick announcement: repeat the
+        announcement (only the lockstep frame, never the data frames) until it answers."""
+        deadline = time.monotonic() + self.cfg.startup_timeout_s
+        while True:
+            try:
+                self.node.wait_tcu_done(0, t, 0.25)
+                return
+            except LockstepTimeout:
+                if time.monotonic() > deadline:
+                    raise LockstepTimeout(f"BENCH: the firmware did not answer within "
+                                          f"{self.cfg.startup_timeout_s:.0f} s of start-up") from None
+                self.node.send_plant_tick(0, t, False)
 
     def start(self) -> None:
         self.scenario.start(self.bench)
@@ -308,6 +328,7 @@ class PlantProcess:
             "plant_clamped": self.clamped, "plant_cmd_timeouts": self.cmd_timeouts,
             "plant_flags": b.flags, "self_lock_events": b.self_lock_events,
             "plant_tick_compute": self.monitor.summary(),
+            "params_source": b.params.source, "params_sha256": b.params.sha256,
         })
         if self.cfg.out_dir is not None:
             (Path(self.cfg.out_dir) / "plant_summary.json").write_text(json.dumps(summary, indent=2, default=str))

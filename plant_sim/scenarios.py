@@ -64,6 +64,7 @@ class Scenario:
     t_shift_start: float = math.nan
     t_shift_end: float = math.nan
     mu_physical_scale: float = 1.0      # "physical mu deviates" injection on the plant side
+    settle_after_s: float = 0.5         # how long to keep recording after the shift completed
 
     def start(self, bench) -> None:
         self.requests.command = CMD_START
@@ -170,7 +171,7 @@ class UpshiftScenario(Scenario):
             if math.isnan(self._engaged2_since):
                 self._engaged2_since = t
                 self.t_shift_end = t
-            if t - self._engaged2_since >= 0.5:
+            if t - self._engaged2_since >= self.settle_after_s:
                 self.finish(t, True, "up-shift 1->2 completed")
 
 
@@ -190,10 +191,11 @@ def make_scenario(name: str, *, mu_model_error: float | None = None,
     if name in ("upshift-validation", "demo", "e2e"):
         exp = {"upshift-validation": EXP_UPSHIFT_VALIDATION, "demo": EXP_DEMO, "e2e": EXP_DEMO}[name]
         return UpshiftScenario(name, exp, 12.0, mu_model_error=mu_model_error or 0.0,
+                               settle_after_s=0.5 if name == "e2e" else 1.5,
                                mu_physical_scale=mu_physical_scale,
                                disturbance_observer=int(disturbance_observer))
     if name == "tieup":
-        return UpshiftScenario("tieup", EXP_TIEUP, 12.0, inertia_phase_control=0,
+        return UpshiftScenario("tieup", EXP_TIEUP, 12.0, inertia_phase_control=0, settle_after_s=1.5,
                                mu_model_error=-0.4 if mu_model_error is None else mu_model_error,
                                mu_physical_scale=mu_physical_scale)
     raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")

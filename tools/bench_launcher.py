@@ -9,6 +9,7 @@ never hear each other).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import signal
@@ -22,16 +23,24 @@ from brdct_common.transport import BUS_KINDS, vcan_available
 SCENARIOS = ("launch-forward", "launch-backward", "upshift-validation", "tieup", "demo", "e2e", "idle")
 
 
+_run_seq = itertools.count()
+
+
 def resolve_bus(kind: str, channel: str | None) -> tuple[str, str]:
-    """Concrete (interface, channel) for ``--bus``/``--channel``."""
+    """Concrete (interface, channel) for ``--bus``/``--channel``.
+
+    A fresh brdct_unix channel is unique per call (pid, sequence, time), so parallel runs never
+    hear each other; it ends in letters because python-can's BLF writer takes a trailing number
+    of the channel name as the channel index (16 bit).
+    """
     if kind == "auto":
-        ch = channel or "vcan0"
-        if vcan_available(ch):
-            return "socketcan", ch
+        if vcan_available(channel or "vcan0"):
+            return "socketcan", channel or "vcan0"
         kind = "brdct_unix"
-        channel = None
+        if channel is not None and channel.startswith("vcan"):
+            channel = None                    # the vcan name means nothing to the stand-in
     if kind == "brdct_unix":
-        return kind, channel or f"bench-{os.getpid()}-{int(time.time() * 1000) % 100000}"
+        return kind, channel or f"bench-{os.getpid()}-{next(_run_seq)}-{time.time_ns() % 10**9}-bus"
     if kind == "socketcan":
         return kind, channel or "vcan0"
     if kind == "virtual":
