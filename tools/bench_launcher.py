@@ -137,6 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--clock", default="lockstep", choices=("lockstep", "realtime"))
     ap.add_argument("--variant", default="brdct", choices=("brdct", "conventional"))
     ap.add_argument("--out", default=None, help="output directory (default out/<scenario>-<variant>)")
+    ap.add_argument("--params", default=None, help="bench parameter file (default: the variant's)")
+    ap.add_argument("--calibration", default=None, help="firmware calibration file (default: the variant's)")
     ap.add_argument("--no-report", action="store_true", help="skip the report after the run")
     ap.add_argument("--quiet", action="store_true")
     return ap
@@ -156,8 +158,31 @@ def main(argv=None) -> int:
     except OSError as exc:
         print(f"brdct bench: cannot write output directory {out}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    result = run_bench(args.scenario, out, bus=args.bus, channel=args.channel, clock=args.clock,
-                       variant=args.variant, quiet=args.quiet)
+    # check what can be checked before starting two processes: parameter files and the bus
+    from brdct_common.paramfile import ParamError
+    try:
+        if args.params:
+            from plant_sim.params import load_bench_params
+            bp = load_bench_params(args.params)
+            if bp.variant != args.variant:
+                raise ParamError(f"{args.params}: a {bp.variant!r} bench, but --variant is {args.variant!r}")
+        if args.calibration:
+            from firmware_py.calibration import load_calibration
+            load_calibration(args.calibration)
+    except ParamError as exc:
+        print(f"brdct bench: {exc}", file=sys.stderr)
+        return 2
+    iface, ch = resolve_bus(args.bus, args.channel)
+    from brdct_common.transport import BusOpenError, open_bus
+    try:
+        open_bus(iface, ch).shutdown()
+    except BusOpenError as exc:
+        print(f"brdct bench: {exc}", file=sys.stderr)
+        return 3
+    extra_p = ["--params", args.params] if args.params else []
+    extra_f = ["--calibration", args.calibration] if args.calibration else []
+    result = run_bench(args.scenario, out, bus=iface, channel=ch, clock=args.clock,
+                       variant=args.variant, quiet=args.quiet, extra_plant=extra_p, extra_firmware=extra_f)
     try:
         from tools.experiments import analyse_run
         analysis = analyse_run(out, result)
