@@ -108,3 +108,34 @@ def run_launch(params: BenchParams, direction: str = "forward", ramp_s: float = 
         res.T_sensor.append(torque)
         res.w_ps.append(bench.w_ps)
     return res
+
+
+PAPER = {"forward": {"G": (5.87, 23.47)}, "backward": {"G_inv": (1.47, 1.81)}, "mu": (0.3, 0.5)}
+
+
+def main(argv=None) -> int:
+    """``python -m plant_sim.launch_experiment``: both launch experiments from the plant alone,
+    printed beside the paper's expected ranges (sec 3.3.1 / 3.3.2)."""
+    import argparse
+    from .params import VARIANT_FILES, load_bench_params
+    ap = argparse.ArgumentParser(prog="python -m plant_sim.launch_experiment", description=main.__doc__)
+    ap.add_argument("--params", default=str(VARIANT_FILES["brdct"]))
+    args = ap.parse_args(argv)
+    params = load_bench_params(args.params)
+    print(f"{'experiment':<18}{'quantity':<26}{'simulation':>20}{'paper':>18}")
+    for direction, key in (("forward", "G"), ("backward", "G_inv")):
+        s = run_launch(params, direction).summary()
+        lo, hi = PAPER[direction][key]
+        print(f"{'launch ' + direction:<18}{'mu (eq 14, torque sensor)':<26}"
+              f"{s['mu_min']:>9.3f} .. {s['mu_max']:<7.3f}{PAPER['mu'][0]:>8.2f} .. {PAPER['mu'][1]:<6.2f}")
+        print(f"{'':<18}{key + ' (eq 33, position+mu)':<26}{s[key + '_min']:>9.2f} .. {s[key + '_max']:<7.2f}"
+              f"{lo:>8.2f} .. {hi:<6.2f}")
+        print(f"{'':<18}{key + ' (eq 33, force+position)':<26}{s[key + '_force_min']:>9.2f} .. "
+              f"{s[key + '_force_max']:<7.2f}")
+        print(f"{'':<18}{'two ways differ by':<26}{100 * s['G_method_rel_error_mean']:>8.1f} % mean, "
+              f"{100 * s['G_method_rel_error_max']:.1f} % max")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
