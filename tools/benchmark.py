@@ -9,6 +9,7 @@ BENCHMARKS = {
     "plant": "tools.bench_plant",         # plant cost per tick, x real time
     "codec": "tools.bench_codec",         # our codec vs cantools encode/decode
     "unix-bus": "tools.bench_unix_bus",   # brdct_unix latency vs python-can virtual
+    "dob": "tools.dob_comparison",        # part-friction disturbance observer vs plain eq 15
     "endurance": "tools.endurance",       # real-time endurance run (firmware + plant over CAN)
 }
 
