@@ -13,7 +13,7 @@ from brdct_common.transport import open_bus
 from firmware_py.cli import build_application
 from firmware_py.process import FirmwareConfig, TcuProcess
 from plant_sim.bench import Bench
-from plant_sim.params import load_variant
+from plant_sim.params import BenchParams, load_variant
 from plant_sim.process import PlantConfig, PlantProcess
 from plant_sim.scenarios import make_scenario
 
@@ -21,15 +21,24 @@ _channels = itertools.count()
 
 
 class InProcessBench:
+    """``params``: the plant's BenchParams (default: the variant's shipped file, load_variant);
+    a modified copy (dataclasses.replace) perturbs the plant only - the firmware still loads its
+    own calibration of ``variant``. Its ``variant`` field must equal ``variant``."""
+
     def __init__(self, scenario: str = "upshift-validation", variant: str = "brdct",
-                 out_dir: Path | None = None, record: bool = False, **scenario_kw):
+                 out_dir: Path | None = None, record: bool = False,
+                 params: BenchParams | None = None, **scenario_kw):
+        if params is None:
+            params = load_variant(variant)
+        elif params.variant != variant:
+            raise ValueError(f"InProcessBench: params.variant is {params.variant!r} "
+                             f"({params.source}), not variant {variant!r}")
         channel = f"inprocess-{id(self)}-{next(_channels)}"
         self.plant_bus = open_bus("virtual", channel)
         self.fw_bus = open_bus("virtual", channel)
         self.plant_node = CanNode(self.plant_bus, "BENCH")
         self.fw_node = CanNode(self.fw_bus, "TCU")
         self.plant_node.virtual_time = self.fw_node.virtual_time = True
-        params = load_variant(variant)
         self.plant = PlantProcess(Bench(params), make_scenario(scenario, **scenario_kw), self.plant_node,
                                   PlantConfig(out_dir=out_dir, record_truth=record and out_dir is not None))
         self.app = build_application(variant, self.fw_node)
