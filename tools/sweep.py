@@ -69,8 +69,15 @@ class SamplingSpace:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             lo, hi = getattr(self, f.name)
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-                raise ValueError(f"SamplingSpace.{f.name}: need finite low <= high, got ({lo}, {hi})")
+            a, b = SPACE_LIMITS[f.name]
+            if not (math.isfinite(lo) and math.isfinite(hi) and a <= lo <= hi <= b):
+                raise ValueError(f"SamplingSpace.{f.name}: need {a:g} <= low <= high <= {b:g}, got ({lo:g}, {hi:g})")
+
+
+# what the models accept: the firmware takes mu model errors within +-0.9 (application.py), the
+# bench parameter loader force_part_friction within 0..0.5; mu scale and temperature physical
+SPACE_LIMITS = {"mu_model_error": (-0.9, 0.9), "mu_physical_scale": (0.1, 3.0),
+                "disk_temp_c": (-40.0, 400.0), "force_part_friction": (0.0, 0.5)}
 
 
 @dataclass(frozen=True)
@@ -135,11 +142,13 @@ def run_task(task: dict) -> dict:
     from tools.inprocess import InProcessBench
 
     row = dict(task)
+    # the firmware injects its mu model error in the tie-up experiment only (EXP_TIEUP, sec 3.4)
+    row["mu_model_error_applied"] = task["scenario"] == "tieup"
     t0 = time.perf_counter()
     row.update(success=False, reason="", sim_time_s=None)
     row.update({k: None for k, _ in METRICS})
     row.update(max_jerk_shift_mps3=None, eq15_max_error_nm=None, eq34_max_error_nm=None,
-               torque_phase_s=None, settling_25_s=None)
+               torque_phase_s=None, settling_25_s=None, plant_temp1_start_c=None)
     try:
         params = perturbed_params(task["variant"], task["force_part_friction"], task["sensor_seed"])
         with tempfile.TemporaryDirectory(prefix="brdct-sweep-") as tmp:
@@ -155,6 +164,7 @@ def run_task(task: dict) -> dict:
             row.update(success=bool(summary["success"]), reason=summary["reason"],
                        sim_time_s=float(summary["sim_time_s"]))
             run = load_run(Path(tmp))
+            row["plant_temp1_start_c"] = float(run.truth["temp1"][0])   # the draw reached the plant
             tie, _ = analyse_tieup(run, task["variant"], None)
             up, _ = analyse_upshift(run, task["variant"], None)
         m = tie.get(task["variant"], {})
@@ -176,15 +186,16 @@ def run_task(task: dict) -> dict:
 # ------------------------------------------------------------------------------------------
 # executors
 def _dask_client(address: str):
-    """dask.distributed Client of the scheduler at ``address``; SweepError if dask is missing."""
+    """(Client of the Dask scheduler at ``address``, dask.distributed.as_completed);
+    SweepError naming the package if dask.distributed is not importable."""
     try:
-        from dask.distributed import Client
+        from dask.distributed import Client, as_completed
     except ImportError as exc:
         raise SweepError(f"--address {address}: needs the Python package 'distributed' "
                          f"(dask[distributed], the 'sweep' extra of brdct), which is not importable "
                          f"here ({exc}); without --address the sweep runs on local processes") from None
     try:
-        return Client(address, timeout="10s")
+        return Client(address, timeout="10s"), as_completed
     except (OSError, TimeoutError) as exc:
         raise SweepError(f"--address {address}: cannot connect to the Dask scheduler: {exc}") from None
 
@@ -207,8 +218,7 @@ def run_tasks(tasks: list[dict], jobs: int, address: str | None = None, progress
             progress(sum(r is not None for r in rows), len(tasks), failed)
 
     if address is not None:
-        from dask.distributed import as_completed as dask_completed
-        client = _dask_client(address)
+        client, dask_completed = _dask_client(address)
         try:
             futures = client.map(run_task, tasks, pure=False)
             index = {f.key: i for i, f in enumerate(futures)}
@@ -279,11 +289,11 @@ def format_summary(summary: list[dict]) -> str:
 
 # ------------------------------------------------------------------------------------------
 # outputs
-CSV_COLUMNS = ("scenario", "variant", "index", "seed", "sensor_seed", "mu_model_error", "mu_physical_scale",
-               "disk_temp_c", "force_part_friction", "success", "reason", "sim_time_s",
+CSV_COLUMNS = ("scenario", "variant", "index", "seed", "sensor_seed", "mu_model_error", "mu_model_error_applied",
+               "mu_physical_scale", "disk_temp_c", "force_part_friction", "success", "reason", "sim_time_s",
                "peak_negative_torque_nm", "max_jerk_mps3", "max_jerk_shift_mps3", "eq15_rms_error_nm",
                "eq15_max_error_nm", "eq34_rms_error_nm", "eq34_max_error_nm", "torque_phase_s",
-               "settling_25_s", "wall_s")
+               "settling_25_s", "plant_temp1_start_c", "wall_s")
 
 
 def write_csv(rows: list[dict], path: Path) -> None:
@@ -334,7 +344,8 @@ def plot_distributions(rows: list[dict], scenario: str, variants, path: Path) ->
 
 def plot_sensitivity(rows: list[dict], scenarios, variants, path: Path) -> None:
     """Peak negative torque and max jerk against the firmware's mu model error, per scenario,
-    coloured by variant (the quantity the BR-DCT's mu-free off-going control removes)."""
+    coloured by variant (the quantity the BR-DCT's mu-free off-going control removes); runs
+    that did not complete the shift as crosses on the zero line."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -345,8 +356,14 @@ def plot_sensitivity(rows: list[dict], scenarios, variants, path: Path) -> None:
             ax = axes[i][j]
             for v in variants:
                 rs = [r for r in rows if r["scenario"] == sc and r["variant"] == v and r.get(key) is not None]
-                ax.plot([r["mu_model_error"] for r in rs], [r[key] for r in rs], "o", ms=4, alpha=0.7,
-                        label=v, color="tab:blue" if v == "brdct" else "tab:red")
+                colour = "tab:blue" if v == "brdct" else "tab:red"
+                ok = [r for r in rs if r["success"]]
+                ax.plot([r["mu_model_error"] for r in ok], [r[key] for r in ok], "o", ms=4, alpha=0.7,
+                        label=v, color=colour)
+                bad = [r for r in rows if r["scenario"] == sc and r["variant"] == v and not r["success"]]
+                if bad:                      # shift not completed: marked on the axis
+                    ax.plot([r["mu_model_error"] for r in bad], [0.0] * len(bad), "x", ms=6, color=colour,
+                            label=f"{v}: shift not completed")
             if key == "max_jerk_mps3":
                 ax.axhline(COMFORT_JERK_MPS3, color="k", ls="--", lw=1)
             ax.set_xlabel("firmware mu model error [-]")
@@ -404,6 +421,23 @@ def _choices(name: str, known):
     return parse
 
 
+def _range(text: str) -> tuple[str, tuple[float, float]]:
+    names = [f.name for f in dataclasses.fields(SamplingSpace)]
+    m = re.fullmatch(r"\s*(\w+)\s*=\s*([^,]+),([^,]+)", text)
+    if not m or m.group(1) not in names:
+        raise argparse.ArgumentTypeError(f"--range: expected NAME=LOW,HIGH with NAME one of {', '.join(names)}, "
+                                         f"got {text!r}")
+    try:
+        lo, hi = float(m.group(2)), float(m.group(3))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--range {m.group(1)}: LOW and HIGH must be numbers, got {text!r}") from None
+    try:
+        SamplingSpace(**{m.group(1): (lo, hi)})
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--range {m.group(1)}: {exc}") from None
+    return m.group(1), (lo, hi)
+
+
 def _address(text: str) -> str:
     if not re.fullmatch(r"(tcp|tls|ucx|inproc)://[^\s:/]+(:\d{1,5})?", text):
         raise argparse.ArgumentTypeError(f"--address: expected a Dask scheduler address like "
@@ -422,6 +456,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated, of tieup,upshift-validation (default both)")
     ap.add_argument("--variants", type=_choices("--variants", SWEEP_VARIANTS), default=SWEEP_VARIANTS,
                     help="comma-separated, of brdct,conventional (default both)")
+    ap.add_argument("--range", type=_range, action="append", default=[], metavar="NAME=LOW,HIGH",
+                    help="sampling range of one quantity (repeatable); defaults: "
+                         + ", ".join(f"{f.name}={f.default[0]:g},{f.default[1]:g}"
+                                     for f in dataclasses.fields(SamplingSpace)))
     ap.add_argument("--address", type=_address, default=None,
                     help="Dask scheduler (tcp://host:port): run the tasks there instead of locally")
     return ap
@@ -454,7 +492,7 @@ def main(argv=None) -> int:
             print(f"brdct sweep: --address {args.address} needs the Python package 'distributed' "
                   f"(dask[distributed], the 'sweep' extra), not importable here ({exc})", file=sys.stderr)
             return 2
-    space = SamplingSpace()
+    space = SamplingSpace(**dict(args.range))
     draws = draw_samples(args.seed, args.samples, space)
     tasks = make_tasks(draws, args.scenarios, args.variants)
     where = f"Dask scheduler {args.address}" if args.address else f"{args.jobs} local process(es)"
