@@ -24,6 +24,7 @@ from .calibration import FirmwareCalibration
 from .disturbance_observer import ForceSensorDisturbanceObserver
 from .drive_torque_estimator import DriveTorqueEstimator
 from .fault_monitor import REQ_RESET_FAULT, FaultMonitor
+from .touch_point_adaptation import TouchPointAdaptation
 from .phases import ClutchRole, Phase, PhaseInputs, PhaseLimits, PhaseMachine, PhaseOutputs, PsRole
 from .reference_planner import DriveTorqueReferencePlanner, SlipReferencePlanner
 from .shift_controller import HinfCoefficients, HinfShiftController
@@ -51,6 +52,7 @@ _PH_FAULT = int(Phase.FAULT_SAFE)
 _PH_EXPERIMENT = int(Phase.EXPERIMENT)
 _PH_INIT = int(Phase.INIT)
 _PH_NEUTRAL = int(Phase.NEUTRAL)
+_PH_ENGAGED = int(Phase.ENGAGED)
 
 PS_MODE_OFF, PS_MODE_TORQUE, PS_MODE_SPEED = 0, 1, 2
 EXP_LAUNCH_FORWARD, EXP_LAUNCH_BACKWARD, EXP_TIEUP = 1, 2, 4
@@ -124,6 +126,9 @@ class TcuApplication:
         self.mu_hold = cal.friction_model.mu_design_min
         # --- supervision and shift control
         self.faults = FaultMonitor(strategy, tick_s)
+        # touch-point adaptation between shifts (sec 4), on the maps shared by observer and loops
+        self.tpa = TouchPointAdaptation(self.obs1, self.obs2, (self.act1, self.act1_mu), (self.act2, self.act2_mu),
+                                        cal.friction_model.mu_model)
         self.pm = PhaseMachine(limits or PhaseLimits(max_gear=2))
         self.pin = PhaseInputs()
         self.pout = PhaseOutputs()
@@ -162,6 +167,7 @@ class TcuApplication:
         self.transitions = 0
         self.f1_used = 0.0
         self.f2_used = 0.0
+        self._commanding = False      # actuators under closed-loop control last tick
 
     # ------------------------------------------------------------------------------------
     def _read_inputs(self) -> None:
@@ -347,6 +353,28 @@ class TcuApplication:
             self.ps_mode = PS_MODE_TORQUE          # safe state: torque request zero
             self.T_ps_cmd = 0.0
 
+    def _supervise(self) -> int:
+        """Fault monitor: range, plausibility, bus and mu checks of this tick (docs/faults.md);
+        returns the latched safety code for the phase machine."""
+        f = self.faults
+        ok = self.st_sens.valid
+        pin = self.pin
+        f.update(ok, self.c_sens.values, self.i_enc1, self.i_enc2, self.i_f1, self.i_f2, self.i_wps,
+                 pin.inputs_valid)
+        f.check_clutch(0, self.obs1, self.a1, ok, self._commanding)
+        f.check_clutch(1, self.obs2, self.a2, ok, self._commanding)
+        T_ps = self.T_ps_cmd
+        f.check_speeds(ok, pin.w_ps, pin.w_c1, pin.w_c2, T_ps > 5.0 or T_ps < -5.0)
+        if self.tpa.adapted:
+            f.note_touch_point_adapted()
+        f.check_rx(self.rx, ok, self.ticks - self.sensor_tick)
+        if ok:
+            s1 = pin.w_ps - pin.w_c1
+            s2 = pin.w_ps - pin.w_c2
+            f.check_mu(self.obs1, s1 > 5.0 or s1 < -5.0)
+            f.check_mu(self.obs2, s2 > 5.0 or s2 < -5.0)
+        return f.finish_tick()
+
     # ------------------------------------------------------------------------------------
     def tick(self, now_s: float) -> None:
         """One firmware tick at time now_s [s]; fills the tx codecs' values."""
@@ -354,11 +382,17 @@ class TcuApplication:
         self._read_inputs()
         if self.st_sens.valid:
             self._estimate()
+            ph = self.prev_phase
+            self.tpa.update(self.ticks, ph == _PH_NEUTRAL or ph == _PH_ENGAGED, self.a1.is_open, self.a2.is_open)
         pin = self.pin
         self.faults.reset_requested = pin.driver_request == REQ_RESET_FAULT
-        pin.fault_code = self.faults.update(self.st_sens.valid, self.c_sens.values, self.i_enc1, self.i_enc2,
-                                            self.i_f1, self.i_f2, self.i_wps)
+        pin.fault_code = self._supervise()
         self.pm.step(pin, self.pout)
+        if self.pout.phase == _PH_FAULT and self.faults.latched == 0:
+            self.faults.note_phase_abort()        # FAULT_SAFE by a phase time limit: code 2
+        # the phase machine acted on the latched safety code; TCU_STATUS.FaultCode and the event
+        # log show the status code (safety code, else the held warning: docs/faults.md)
+        pin.fault_code = self.faults.status_code
         pout = self.pout
         phase = pout.phase
         if phase != self.prev_phase:
@@ -379,10 +413,18 @@ class TcuApplication:
             self.i2_cmd = self.a2.step(enc2, self.f2_used, self.dt)
             m1 = self.a1.driver_mode
             m2 = self.a2.driver_mode
+            self._commanding = True
         else:
+            self._commanding = False
             # no valid sensors or safe state: retract both actuators open-loop (driver retract)
             self.a1.set_open()
             self.a2.set_open()
+            if self.st_sens.valid:
+                # open confirmation from the encoders for the documented FAULT_SAFE exit (both
+                # clutches confirmed open); the loop's currents are not sent (open-loop retract)
+                v = self.c_sens.values
+                self.a1.step(int(v[self.i_enc1]), self.f1_used, self.dt)
+                self.a2.step(int(v[self.i_enc2]), self.f2_used, self.dt)
             self.i1_cmd = 0.0
             self.i2_cmd = 0.0
             m1 = 0

@@ -48,6 +48,8 @@ class BallRampPackModel:
         self._theta_per_x = 1.0 / p.release_travel_per_rad  # rad/m
         self._beta_slope = (p.beta_min - p.beta_max) / p.theta_max
         self.self_lock_mu = self.rb_tan / p.R_c             # constraint 1: mu < R_b tan(alpha)/R_c
+        self.touch_offset = 0.0         # fault injection (wear): touch point moved by this [rad]
+        self.spring_preload_scale = 1.0  # fault injection (return-spring ageing)
 
     # --- kinematics and maps (functions of theta_BR) -------------------------------------
     def theta_br(self, x_r: float) -> float:
@@ -68,12 +70,13 @@ class BallRampPackModel:
 
     def spring_force(self, theta: float) -> float:
         """Return spring force F_s(theta_BR) [N]."""
-        return self.p.spring_preload + self.p.spring_rate * theta
+        return self.p.spring_preload * self.spring_preload_scale + self.p.spring_rate * theta
 
     def normal_force(self, x_r: float) -> float:
         """N(theta_BR) [N] from the cushion compression beyond the touch point."""
         theta = x_r * self._theta_per_x
-        return cushion_normal_force(self.rb_tan * (theta - self.p.theta_touch), self._k1, self._k3)
+        return cushion_normal_force(self.rb_tan * (theta - self.p.theta_touch - self.touch_offset),
+                                    self._k1, self._k3)
 
     def force_arm(self, theta: float) -> float:
         """A(theta) = R_b tan(alpha) + L(theta_BR) R_a [m], the coefficient of F_a in eq 15."""
@@ -91,7 +94,8 @@ class BallRampPackModel:
         From R_b tan(alpha) N = F_a A + T_c - F_s B (derivation of eq 15).
         """
         theta = x_r * self._theta_per_x
-        n = cushion_normal_force(self.rb_tan * (theta - self.p.theta_touch), self._k1, self._k3)
+        n = cushion_normal_force(self.rb_tan * (theta - self.p.theta_touch - self.touch_offset),
+                                 self._k1, self._k3)
         return (self.rb_tan * n - torque + self.spring_force(theta) * self.spring_arm(theta)) \
             / self.force_arm(theta)
 

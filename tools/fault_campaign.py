@@ -1,0 +1,276 @@
+"""``brdct faults``: the fault campaign. Every fault class, injected during the launch, the torque
+phase and the inertia phase of a launch + up-shift 1->2, run in lockstep with plant and firmware
+in one process (tools.inprocess: same PlantProcess/TcuProcess code as the two-process bench,
+deterministic and fast). Prints one table row per run:
+
+fault, phase, detected (yes/no), detection time [ms] (first non-zero TCU_STATUS.FaultCode after
+the injection), code, reaction taken, peak negative clutch torque [Nm] (plant truth, from the
+injection on: tie-up shows here), max jerk [m/s^3] (filtered, tools.experiments.vehicle_jerk),
+safe state reached (FAULT_SAFE with both clutch torques < 1 Nm and PS torque request 0 at the
+end), crash (an exception in plant or firmware: must be no).
+
+The expected outcome of each row (docs/faults.md) is :data:`EXPECTED`; tests/test_fault_campaign
+asserts it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from brdct_common.bus_faults import BusFaultInjector
+from firmware_py import fault_monitor as fm
+from firmware_py.phases import Phase
+from plant_sim.fault_injection import FAULT_KINDS, FaultEvent, campaign_scenario
+
+PHASES = ("launch", "torque", "inertia")
+#: delay after the phase trigger [s] (the launch sequence, the torque phase and the inertia
+#: phase of the nominal run last ~0.14 s, ~0.18 s and ~0.3 s)
+DELAY_S = {"launch": 0.03, "torque": 0.03, "inertia": 0.05}
+#: clutch the fault is put on, per phase: the clutch that matters there (the engaged/active
+#: one), except drift, which is only observable on an open clutch (docs/faults.md)
+CLUTCH = {"launch": 1, "torque": 2, "inertia": 2}
+CLUTCH_OPEN = {"launch": 2, "torque": 1, "inertia": 1}
+BUS_DURATION_S = {"bus_burst": 0.01, "bus_off": 0.2}
+SHORT_BURST_S = 0.001            # a burst within the 1.5 ms timeout: warning only
+
+SAFE = "FAULT_SAFE"
+WARN = "warning, continue"
+NONE = "none"
+
+#: fault kind -> (expected code(s) per clutch index 1/2 or None if clutch-independent,
+#: reaction, max detection time [ms]); None code = not detectable in that run (documented)
+EXPECTED = {
+    "force_stuck": ((fm.FAULT_FORCE_STUCK1, fm.FAULT_FORCE_STUCK2), SAFE, 25.0),
+    "force_drift": ((fm.FAULT_POS_FORCE1, fm.FAULT_POS_FORCE2), SAFE, 100.0),
+    "force_noise": ((fm.FAULT_FORCE_NOISY1, fm.FAULT_FORCE_NOISY2), SAFE, 15.0),
+    "force_saturate": ((fm.FAULT_FORCE1, fm.FAULT_FORCE2), SAFE, 5.0),
+    "encoder_loss": ((fm.FAULT_POS_FORCE1, fm.FAULT_POS_FORCE2), SAFE, 100.0),
+    "speed_dropout": (fm.FAULT_SPEED_DROPOUT, SAFE, 5.0),
+    "actuator_stall": ((fm.FAULT_ACT_STALL1, fm.FAULT_ACT_STALL2), SAFE, 60.0),
+    "actuator_slow": ((fm.FAULT_ACT_SLOW1, fm.FAULT_ACT_SLOW2), SAFE, 60.0),
+    "clutch_wear": (fm.WARN_MU_DEVIATION, WARN, 400.0),
+    "spring_ageing": (fm.WARN_SPRING_MODEL, WARN, 400.0),
+    "mu_step": (fm.WARN_MU_DEVIATION, WARN, 400.0),
+    "hot_disk": (fm.WARN_MU_DEVIATION, WARN, 400.0),
+    "bus_cut": (fm.FAULT_INPUT_TIMEOUT, SAFE, 5.0),
+    "bus_burst": (fm.FAULT_INPUT_TIMEOUT, SAFE, 5.0),
+    "bus_burst_short": (fm.WARN_RX_LOST, WARN, 5.0),
+    "bus_delay": (fm.WARN_RX_LATE, WARN, 5.0),
+    "bus_delay_long": (fm.FAULT_INPUT_TIMEOUT, SAFE, 10.0),
+    "bus_duplicate": (fm.WARN_RX_SEQUENCE, WARN, 5.0),
+    "bus_reorder": (fm.WARN_RX_SEQUENCE, WARN, 5.0),
+    "bus_corrupt": (fm.WARN_RX_CRC, WARN, 5.0),
+    "bus_babble": (fm.WARN_RX_FLOOD, WARN, 5.0),
+    "bus_off": (fm.FAULT_INPUT_TIMEOUT, SAFE, 5.0),
+}
+CASES = tuple(EXPECTED)
+#: rows whose documented outcome differs from their fault's default (docs/faults.md says why);
+#: code 0 = not detectable in that phase
+EXPECTED_PHASE = {
+    ("actuator_stall", "inertia"): (None, SAFE, 250.0),
+    ("speed_dropout", "launch"): (None, SAFE, 40.0),
+    ("encoder_loss", "inertia"): (fm.FAULT_FORCE_NOISY2, SAFE, 40.0),
+    ("actuator_slow", "inertia"): (0, NONE, math.inf),
+    ("mu_step", "launch"): (None, SAFE, 400.0),
+    ("hot_disk", "launch"): (None, SAFE, 400.0),
+}
+
+
+@dataclass
+class CampaignRow:
+    fault: str
+    phase: str
+    clutch: int
+    detected: bool
+    detection_ms: float
+    code: int
+    code_name: str
+    reaction: str
+    peak_negative_torque_Nm: float
+    max_jerk_mps3: float
+    safe_state: bool
+    recovered: bool
+    crash: bool
+    expected_code: int
+    expected_reaction: str
+    expected_max_ms: float
+    error: str = ""
+
+    @property
+    def as_expected(self) -> bool:
+        if self.expected_code == 0:          # documented as not detectable: no reaction either
+            return not self.crash and self.reaction == NONE
+        return (not self.crash and self.detected and self.code == self.expected_code
+                and self.reaction.startswith(self.expected_reaction)
+                and self.detection_ms <= self.expected_max_ms
+                and (self.expected_reaction != SAFE or self.safe_state))
+
+
+def expected_for(case: str, phase: str) -> tuple[int, str, float, int]:
+    """(code, reaction, max detection time [ms], clutch) documented for one row."""
+    codes, reaction, t_ms = EXPECTED[case]
+    clutch = CLUTCH_OPEN[phase] if case == "force_drift" else CLUTCH[phase]
+    code = codes[clutch - 1] if isinstance(codes, tuple) else codes
+    over = EXPECTED_PHASE.get((case, phase))
+    if over is not None:
+        code = code if over[0] is None else over[0]
+        reaction, t_ms = over[1], over[2]
+    return code, reaction, t_ms, clutch
+
+
+def _event(case: str, phase: str, clutch: int) -> FaultEvent:
+    kind = {"bus_burst_short": "bus_burst", "bus_delay_long": "bus_delay"}.get(case, case)
+    value = 6.0 if case == "bus_delay_long" else math.nan
+    if case == "bus_burst_short":
+        duration = SHORT_BURST_S
+    elif case == "bus_burst":
+        duration = BUS_DURATION_S["bus_burst"]
+    elif case == "bus_off":
+        duration = BUS_DURATION_S["bus_off"]
+    elif case in ("bus_delay", "bus_delay_long", "bus_duplicate", "bus_reorder", "bus_corrupt", "bus_babble"):
+        duration = 0.05
+    else:
+        duration = math.inf
+    return FaultEvent(kind, trigger=phase, delay_s=DELAY_S[phase], duration_s=duration, clutch=clutch,
+                      value=value)
+
+
+def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0.4) -> CampaignRow:
+    """One campaign row: run the launch + up-shift with ``case`` injected in ``phase``."""
+    from tools.experiments import vehicle_jerk
+    from tools.inprocess import InProcessBench
+    import numpy as np
+
+    if case not in EXPECTED:
+        raise ValueError(f"fault case {case!r} unknown; known: {', '.join(CASES)}")
+    if phase not in PHASES:
+        raise ValueError(f"campaign phase {phase!r} unknown; known: {', '.join(PHASES)}")
+    code_exp, reaction_exp, t_exp, clutch = expected_for(case, phase)
+    recover = case == "bus_off"
+    b = InProcessBench("upshift-validation", variant=variant)
+    sc = campaign_scenario([_event(case, phase, clutch)], observe_s=observe_s, recover=recover)
+    dt = b.plant.bench.tick_s
+    sched = sc.fault_schedule
+    sched.bus_plant = BusFaultInjector("tx", tick_s=dt, seed=7).attach(b.plant_node)
+    sched.bus_firmware = BusFaultInjector("tx", tick_s=dt, seed=8).attach(b.fw_node)
+    b.plant.scenario = sc
+    b.plant.fault_schedule = sched
+    b.plant.start()
+    t_l, code_l, phase_l, tc1, tc2, wv, tps = [], [], [], [], [], [], []
+    error = ""
+    try:
+        while b.tick < 40000 and b.step():
+            bench = b.plant.bench
+            t_l.append(bench.t)
+            code_l.append(b.app.faults.status_code)
+            phase_l.append(b.app.pout.phase)
+            tc1.append(bench.T_c1)
+            tc2.append(bench.T_c2)
+            wv.append(bench.w_v)
+            tps.append(b.app.T_ps_cmd)
+    except Exception as exc:  # noqa: BLE001 - a crash is a campaign result, reported in the row
+        error = f"{type(exc).__name__}: {exc}"
+    finally:
+        b.close()
+    t0 = sched.first_injection_s
+    detected = False
+    det_ms = math.nan
+    code = 0
+    i0 = len(t_l)
+    if t0 == t0:
+        # detection time: the documented code's first appearance (else the first non-zero code)
+        first = -1
+        for i, t in enumerate(t_l):
+            if t >= t0 and code_l[i] != 0:
+                if first < 0:
+                    first = i
+                if code_l[i] == code_exp:
+                    first = i
+                    break
+        if first >= 0:
+            detected = True
+            code = code_l[first]
+            det_ms = (t_l[first] - t0) * 1e3
+    i_start = min(range(len(t_l)), key=lambda i: abs(t_l[i] - t0)) if t0 == t0 and t_l else 0
+    went_safe = any(p == int(Phase.FAULT_SAFE) for p in phase_l[i_start:])
+    recovered = sc.t_recovered == sc.t_recovered
+    if went_safe:
+        reaction = SAFE + (" -> RESET_FAULT -> NEUTRAL" if recovered else "")
+    elif detected:
+        reaction = WARN
+    else:
+        reaction = NONE
+    peak_neg = 0.0
+    jerk = 0.0
+    if t_l:
+        lo = max(0, i_start)
+        peak_neg = min(0.0, min(min(tc1[lo:]), min(tc2[lo:])))
+        if len(t_l) - lo > 50:
+            r_w = b.plant.bench.params.drivetrain.wheel_radius
+            lo_j = max(0, lo - 200)
+            _, j = vehicle_jerk(np.asarray(t_l[lo_j:]), np.asarray(wv[lo_j:]), r_w)
+            jerk = float(np.max(np.abs(j[lo - lo_j:])))
+    # safe state: at the end (or at recovery) the clutches carry nothing and the PS request is 0
+    if recovered:
+        safe = went_safe
+    else:
+        safe = (bool(phase_l) and phase_l[-1] == int(Phase.FAULT_SAFE) and abs(tc1[-1]) < 1.0
+                and abs(tc2[-1]) < 1.0 and tps[-1] == 0.0)
+    return CampaignRow(case, phase, clutch, detected, det_ms, code, fm.FAULT_NAMES.get(code, str(code)),
+                       reaction, peak_neg, jerk, safe, recovered, bool(error), code_exp, reaction_exp,
+                       t_exp, error)
+
+
+def run_campaign(cases=CASES, phases=PHASES, variant: str = "brdct", jobs: int = 1) -> list[CampaignRow]:
+    """All rows (``jobs`` > 1: worker processes, each run is independent and deterministic)."""
+    work = [(c, p, variant) for c in cases for p in phases]
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(jobs) as ex:
+            return list(ex.map(_run_tuple, work))
+    return [_run_tuple(w) for w in work]
+
+
+def _run_tuple(w) -> CampaignRow:
+    return run_case(*w)
+
+
+def format_table(rows) -> str:
+    head = ("fault", "phase", "clutch", "detected", "det. ms", "code", "reaction", "peak neg T Nm",
+            "max jerk m/s3", "safe state", "crash", "as documented")
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        safe = ("yes" if r.safe_state else "NO") if r.expected_reaction == SAFE else "-"
+        lines.append("| " + " | ".join((
+            r.fault, r.phase, str(r.clutch), "yes" if r.detected else "NO",
+            f"{r.detection_ms:.1f}" if r.detected else "-", f"{r.code} {r.code_name}", r.reaction,
+            f"{r.peak_negative_torque_Nm:.1f}", f"{r.max_jerk_mps3:.1f}", safe,
+            "YES" if r.crash else "no", "yes" if r.as_expected else "NO")) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="brdct faults", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--fault", action="append", choices=CASES, help="fault case (repeatable; default all)")
+    ap.add_argument("--phase", action="append", choices=PHASES, help="phase (repeatable; default all)")
+    ap.add_argument("--variant", default="brdct", choices=("brdct",))
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
+    ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
+    args = ap.parse_args(argv)
+    rows = run_campaign(tuple(args.fault or CASES), tuple(args.phase or PHASES), args.variant, args.jobs)
+    print(format_table(rows))
+    bad = [r for r in rows if not r.as_expected]
+    print(f"\n{len(rows)} runs, {len(rows) - len(bad)} as documented, "
+          f"{sum(r.crash for r in rows)} crashes", file=sys.stderr)
+    if args.json:
+        Path(args.json).write_text(json.dumps([asdict(r) | {"as_expected": r.as_expected} for r in rows],
+                                              indent=2, default=str))
+    return 0 if not bad else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
