@@ -167,3 +167,43 @@ def test_unwritable_output_directory_exit_2(tmp_path, capsys):
     assert sweep.main(["--samples", "1", "--out", str(f / "sub")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(f / "sub") in err[0]
+
+
+def test_dask_path_maps_every_task_and_keeps_task_order(monkeypatch):
+    """With a scheduler address the tasks go to Client.map (impure: each run is a new
+    simulation) on that address, and the rows come back in task order although the futures
+    complete in another order. dask is not installed here: a stand-in module with the same
+    Client / as_completed interface records the calls."""
+    import types
+    calls = {}
+
+    class Future:
+        def __init__(self, key, value):
+            self.key, self._value = key, value
+
+        def result(self):
+            return self._value
+
+    class Client:
+        def __init__(self, address, timeout=None):
+            calls["address"] = address
+
+        def map(self, fn, tasks, pure=True):
+            calls["pure"], calls["n"] = pure, len(tasks)
+            return [Future(f"run_task-{i}", fn(t)) for i, t in enumerate(tasks)]
+
+        def close(self):
+            calls["closed"] = True
+
+    fake = types.ModuleType("dask.distributed")
+    fake.Client = Client
+    fake.as_completed = lambda futures: reversed(list(futures))
+    monkeypatch.setitem(sys.modules, "dask", types.ModuleType("dask"))
+    monkeypatch.setitem(sys.modules, "dask.distributed", fake)
+    monkeypatch.setattr(sweep, "run_task", lambda t: {**t, "success": True})
+    tasks = make_tasks(draw_samples(4, 3), ("tieup",), ("brdct", "conventional"))
+    seen = []
+    rows = sweep.run_tasks(tasks, 2, "tcp://10.0.0.5:8786", progress=lambda d, n, f: seen.append((d, n, f)))
+    assert calls == {"address": "tcp://10.0.0.5:8786", "pure": False, "n": 6, "closed": True}
+    assert [(r["index"], r["variant"]) for r in rows] == [(t["index"], t["variant"]) for t in tasks]
+    assert seen[-1] == (6, 6, 0)
