@@ -368,9 +368,10 @@ def plot_sensitivity(rows: list[dict], scenarios, variants, path: Path) -> None:
                 ax.axhline(COMFORT_JERK_MPS3, color="k", ls="--", lw=1)
             ax.set_xlabel("firmware mu model error [-]")
             ax.set_ylabel(label, fontsize=8)
-            ax.set_title(sc, fontsize=9)
+            ax.set_title(sc if sc == "tieup" else f"{sc} (firmware does not apply the mu model error)",
+                         fontsize=9)
             ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8)
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
