@@ -124,6 +124,8 @@ class TcuApplication:
         self.a1 = self.act1
         self.a2 = self.act2
         self.mu_hold = cal.friction_model.mu_design_min
+        self.T_ps_downshift = 0.0
+        self.w_b_downshift = 2.0 * 3.141592653589793 * 4.0   # rad/s, PS speed-raise loop bandwidth
         # --- supervision and shift control
         self.faults = FaultMonitor(strategy, tick_s)
         # touch-point adaptation between shifts (sec 4), on the maps shared by observer and loops
@@ -272,7 +274,14 @@ class TcuApplication:
             r = phase_time / s.torque_phase_ramp_s
             t = demand * (r if r < 1.0 else 1.0)
             self.T_on_target = t
-            ctrl.set_torque(t)
+            if self.pout.shift_direction < 0 and self.is_brdct:
+                # down-shift: the on-coming clutch is synchronised (locked), where eq 15 sees the
+                # transmitted torque, not the capacity; ramp its capacity instead (force for
+                # margin * T at mu_design_min, as in HOLD) while the off-going one releases
+                ctrl.set_force_rate_limit(0.0)
+                ctrl.set_force(self._hold_force(ctrl.maps, s.hold_torque_margin * t) if t > 0.5 else 0.0)
+            else:
+                ctrl.set_torque(t)
         elif role == _RAMP_DOWN:
             r = phase_time / s.torque_phase_ramp_s
             t = self.T_off0 * (1.0 - (r if r < 1.0 else 1.0))
@@ -310,6 +319,12 @@ class TcuApplication:
             off = self.T1_est if pout.offgoing == 1 else self.T2_est
             demand = self.pin.driver_torque_Nm
             self.T_off0 = off if off > demand else demand
+        elif phase == _PH_IP and pout.shift_direction < 0:
+            # power-on down-shift: the off-going clutch keeps slipping at the driver torque and
+            # the PS raises its speed to the on-coming shaft's (planned, jerk-limited)
+            pin = self.pin
+            w_on = pin.w_c2 if pout.oncoming == 2 else pin.w_c1
+            self.slip_plan.start(pin.w_ps - w_on, self.s.inertia_phase_duration_s, 0.0)
         elif phase == _PH_IP and self.inertia_control:
             pin = self.pin
             w_on = pin.w_c2 if pout.oncoming == 2 else pin.w_c1
@@ -324,10 +339,21 @@ class TcuApplication:
             self.hinf.enter(slip, self.td_est.T_d, self.T_ps_cmd, T_on_now, pin.driver_torque_Nm, T_on_now)
 
     def _shift_control(self, phase: int, phase_time: float) -> None:
-        """Inertia phase: planned references and the H-inf controller (sec 3.2.2)."""
-        if phase != _PH_IP or not self.inertia_control:
+        """Inertia phase: planned references and the H-inf controller (sec 3.2.2) for up-shifts;
+        for power-on down-shifts a PS speed raise (the H-inf design is for the clutch-2 up-shift
+        plant of eq 27): T_ps = T_c,off + J_ps (d slip_ref/dt + w_b (slip_ref - slip))."""
+        if phase != _PH_IP:
             return
         pin = self.pin
+        if self.pout.shift_direction < 0:
+            w_on = pin.w_c2 if self.pout.oncoming == 2 else pin.w_c1
+            slip = pin.w_ps - w_on
+            self.ref_slip = self.slip_plan.sample(phase_time)
+            rate = self.slip_plan.sample_rate(phase_time)
+            self.T_ps_downshift = pin.driver_torque_Nm + self.s.J_ps * (rate + self.w_b_downshift * (self.ref_slip - slip))
+            return
+        if not self.inertia_control:
+            return
         w_on = pin.w_c2 if self.pout.oncoming == 2 else pin.w_c1
         slip = pin.w_ps - w_on
         self.ref_slip = self.slip_plan.sample(phase_time)
@@ -344,7 +370,10 @@ class TcuApplication:
             self.T_ps_cmd = pin.driver_torque_Nm
         elif role == _PS_HINF:
             self.ps_mode = PS_MODE_TORQUE
-            self.T_ps_cmd = self.hinf.T_ps_cmd if self.inertia_control else pin.driver_torque_Nm
+            if self.pout.shift_direction < 0:
+                self.T_ps_cmd = self.T_ps_downshift
+            else:
+                self.T_ps_cmd = self.hinf.T_ps_cmd if self.inertia_control else pin.driver_torque_Nm
         elif role == _PS_SPEED:
             self.ps_mode = PS_MODE_SPEED
             self.ps_speed_cmd = self.c_ctrl.values[self.i_psw]
