@@ -62,15 +62,47 @@ GAMMA_MAX = 4.0
 
 
 @dataclass(frozen=True)
+class ActuatorSpec:
+    """Command-to-torque dynamics between the controller's outputs and eq 27's inputs.
+
+    Identified on the closed-loop in-process bench (tools/inprocess.py, docs/hinf_design.md
+    sec 1b): the on-coming clutch torque follows the T_c2 command of the firmware's mu-free
+    torque loop (ClutchActuatorController, DC motor + ball screw + ball ramp) like a
+    second-order system clutch_wn_rad_s = 40 rad/s (6.4 Hz), clutch_zeta = 0.2 (49 % overshoot,
+    fitted 36-43 rad/s, 0.18-0.24 over three records), plus a sustained +-2 Nm limit cycle at
+    the same frequency that no linear model holds. The PMSM follows its torque command with the
+    inverter lag ps_tau_s [s] ([power_source].torque_tau_s). delay_s [s]: one 0.5 ms tick of CAN
+    transport plus half a tick of zero-order hold, as a Pade approximation of pade_order on both
+    inputs. ``None`` in :func:`design` = the bare eq 27 plant.
+    """
+
+    clutch_wn_rad_s: float = 40.0
+    clutch_zeta: float = 0.2
+    ps_tau_s: float = 0.002
+    delay_s: float = 1.5 * TS_S
+    pade_order: int = 2
+
+
+@dataclass(frozen=True)
 class ShapingSpec:
     """Loop-shaping choices (frequencies in Hz, ratios dimensionless)."""
 
-    crossover_hz: float = 5.0          # desired crossover of G_d (sec 3.2.2)
+    crossover_hz: float = 5.0          # desired crossover of G_d (sec 3.2.2), slip loop
+    drive_torque_crossover_hz: float = 7.0  # low-frequency asymptote w_Td/s of G_s22 [Hz]; the
+                                       # actuator rolls G_s22 off above ~6 Hz, the achieved
+                                       # T_d loop crosses at ~2.9 Hz (docs/hinf_design.md)
     integral_ratio: float = 5.0        # w_I = w_c / integral_ratio
     notch_zeta_num: float = 0.5        # least damping of the zeros of N(s) at w_n: where the
                                        # loop pulls the shuffle poles (active damping); the
                                        # plant's own damping is used when it is larger
     notch_target_ratio: float = 3.0    # roll-off pole of N(s) at this multiple of w_n
+    drive_torque_integral_ratio: float | None = None  # extra PI zero of w_Td at
+                                       # w_Td_c / ratio (None: single integrator)
+    actuator_zeta_num: float | None = 0.5  # zeros of N_a(s) at the clutch-actuator mode with
+                                       # this damping (None: no actuator filter); 0.5, not the
+                                       # identified 0.2: no cancellation of a nonlinear mode
+    actuator_pole_ratio: float = 2.0   # poles of N_a(s) at this multiple of the actuator w_n ...
+    actuator_pole_zeta: float = 0.8    # ... with this damping
     gamma_factor: float = 1.1          # gamma = gamma_factor * gamma_min
     anti_windup_tracking_ratio: float = 3.0  # back-calculation tracking rate / w_c
 
@@ -96,6 +128,8 @@ class HinfDesign:
     w_slip_d: ct.StateSpace = None     # slip-channel weight, discretised
     w_td_d: ct.StateSpace = None       # drive-torque-channel weight, discretised
     checks: dict = field(default_factory=dict)
+    G_design: ct.StateSpace = None     # synthesis plant (eq 27 behind the actuators)
+    act: "ActuatorSpec | None" = None
 
 
 def shuffle_mode(A: np.ndarray) -> tuple[float, float]:
@@ -106,14 +140,40 @@ def shuffle_mode(A: np.ndarray) -> tuple[float, float]:
     return wn, float(-lam.real / wn)
 
 
-def shaping_weight(G: ct.StateSpace, spec: ShapingSpec):
+def actuated_plant(G: ct.StateSpace, act: ActuatorSpec | None, pade: bool = True) -> ct.StateSpace:
+    """Design plant G_a = G * diag(P_ps(s), P_c2(s)): eq 27 behind the identified command
+    dynamics of :class:`ActuatorSpec` (PMSM lag 1/(tau s + 1), clutch actuator
+    w_a^2/(s^2 + 2 zeta_a w_a s + w_a^2), each with the Pade delay when ``pade``). Same
+    inputs (commanded T_ps, T_c2 [Nm]) and outputs (slip [rad/s], T_d [Nm]) as G."""
+    if act is None:
+        return G
+    s = ct.tf("s")
+    p_ps = 1 / (act.ps_tau_s * s + 1)
+    p_c2 = act.clutch_wn_rad_s**2 / (s**2 + 2 * act.clutch_zeta * act.clutch_wn_rad_s * s + act.clutch_wn_rad_s**2)
+    if pade and act.delay_s > 0.0:
+        num, den = ct.pade(act.delay_s, act.pade_order)
+        d = ct.tf(num, den)
+        p_ps = p_ps * d
+        p_c2 = p_c2 * d
+    return ct.ss(G) * ct.append(ct.ss(p_ps), ct.ss(p_c2))
+
+
+def shaping_weight(G: ct.StateSpace, spec: ShapingSpec, G_design: ct.StateSpace | None = None,
+                   act: ActuatorSpec | None = None):
     """Pre-compensator W = W_dec * diag(w_slip, w_Td) of eq 28 (see module docstring).
 
+    G: eq 27 (shuffle mode, drive-shaft zero, decoupler); G_design: the plant the gains are
+    fitted on (eq 27 behind the actuators, :func:`actuated_plant`; default G). With
+    ``spec.actuator_zeta_num`` set, w_Td also carries N_a(s), zeros at the actuator mode of
+    ``act`` with that damping and poles at actuator_pole_ratio times its frequency.
     Returns (W, d12, (k1, k2), w_I, (w_slip, w_Td)) - the channel weights separately for the
     structured runtime.
     """
+    if G_design is None:
+        G_design = G
     s = ct.tf("s")
     wc = 2.0 * np.pi * spec.crossover_hz
+    w_td_c = 2.0 * np.pi * spec.drive_torque_crossover_hz
     w_I = wc / spec.integral_ratio
     g0 = G(1e-6j)
     d12 = float(np.real(-g0[0, 1] / g0[0, 0]))
@@ -126,14 +186,23 @@ def shaping_weight(G: ct.StateSpace, spec: ShapingSpec):
     for z in np.roots(np.asarray(ct.tf(ct.ss(G[1, 1])).num[0][0], dtype=float)):
         if abs(z.imag) < 1e-9 and z.real < 0:
             notch = notch / (s / abs(z.real) + 1)
+    if spec.actuator_zeta_num is not None and act is not None:
+        wa = act.clutch_wn_rad_s
+        wp = spec.actuator_pole_ratio * wa
+        notch = notch * (s**2 + 2 * spec.actuator_zeta_num * wa * s + wa**2) / wa**2 \
+            / ((s**2 + 2 * spec.actuator_pole_zeta * wp * s + wp**2) / wp**2)
+    if spec.drive_torque_integral_ratio is not None:
+        notch = notch * (s + w_td_c / spec.drive_torque_integral_ratio) / s
     w1 = (s + w_I) / s
     w2 = 1 / s * notch
-    g11 = ct.tf(ct.ss(G[0, 0]))
-    g22 = ct.tf(ct.ss(G[1, 1]))
+    g11 = ct.tf(ct.ss(G_design[0, 0]))
+    # DC gain of G_22 from the frequency response (the SISO slice keeps the slip integrator as
+    # an uncontrollable state, so its transfer function is 0/0 at s = 0)
+    g22_dc = abs(complex(np.asarray(G_design(1e-6j))[1, 1]))
     # slip: |G_s11(j w_c)| = |G_d(j w_c)| = 1. T_d: match G_d's low-frequency asymptote
     # w_c/s (N(0) = 1), so that a resonance left by N (lightly damped shaft) does not set it
     k1 = 1.0 / abs(complex((g11 * w1)(1j * wc)))
-    k2 = wc / abs(complex(g22(0.0)))
+    k2 = w_td_c / g22_dc
     w_slip = ct.ss(k1 * w1)
     w_td = ct.minreal(ct.ss(k2 * w2), verbose=False)
     W1 = ct.append(w_slip, w_td)
@@ -281,24 +350,33 @@ def loop_checks(G: ct.StateSpace, K: ct.StateSpace, Gs: ct.StateSpace) -> dict:
     return out
 
 
-def design(p: DrivetrainParams, spec: ShapingSpec = ShapingSpec(), Ts: float = TS_S) -> HinfDesign:
-    """Full synthesis: weights, GM controller, K = W K_inf (eq 29), discretisation, checks."""
+def design(p: DrivetrainParams, spec: ShapingSpec = ShapingSpec(), Ts: float = TS_S,
+           act: ActuatorSpec | None = ActuatorSpec()) -> HinfDesign:
+    """Full synthesis: weights, GM controller, K = W K_inf (eq 29), discretisation, checks.
+
+    ``act``: actuator dynamics the synthesis plant includes (:func:`actuated_plant`); the
+    continuous checks use that plant with its Pade delay, the sampled checks the ZOH of eq 27
+    behind the actuator lags (no Pade) with 0 / 1 tick of discrete delay. None = eq 27 alone.
+    """
     A, B, C, D, _E = reduced_state_space(p)
     G = ct.ss(A, B, C, D)
-    W, d12, kg, w_I, (w_slip, w_td) = shaping_weight(G, spec)
-    Gs = ct.minreal(G * W, verbose=False)
+    Gdes = actuated_plant(G, act)
+    W, d12, kg, w_I, (w_slip, w_td) = shaping_weight(G, spec, Gdes, act)
+    Gs = ct.minreal(Gdes * W, verbose=False)
     Kinf, gmin, gamma = ncf_robust_controller(Gs, spec.gamma_factor)
     # u = W K_inf y (positive feedback) == Delta u = (-W K_inf) e with e = r - y
     K = ct.minreal(-1.0 * (W * Kinf), verbose=False)
     Kd = discretise_controller(K, Ts, spec.crossover_hz)
-    checks = loop_checks(G, K, Gs)
-    Gzoh = ct.c2d(G, Ts, method="zoh")
+    checks = loop_checks(Gdes, K, Gs)
+    checks["nominal_eq27"] = loop_checks(G, K, Gs)
+    Gzoh = ct.c2d(actuated_plant(G, act, pade=False), Ts, method="zoh")
     checks["spectral_radius_no_delay"] = spectral_radius(discrete_closed_loop(Gzoh, Kd, 0))
     checks["spectral_radius_one_tick_delay"] = spectral_radius(discrete_closed_loop(Gzoh, Kd, 1))
     checks["controller_spectral_radius"] = spectral_radius(np.asarray(Kd.A))
     parts = [discretise_controller(sys_, Ts, spec.crossover_hz) for sys_ in (-1.0 * Kinf, w_slip, w_td)]
     checks["structured_equals_K"] = structured_matches(Kd, parts[0], parts[1], parts[2], d12)
-    return HinfDesign(p, spec, G, W, Gs, Kinf, K, Kd, gmin, gamma, w_I, kg, d12, *parts, checks=checks)
+    return HinfDesign(p, spec, G, W, Gs, Kinf, K, Kd, gmin, gamma, w_I, kg, d12, *parts, checks=checks,
+                      G_design=Gdes, act=act)
 
 
 def structured_matches(Kd, Kneg_d, ws_d, wt_d, d12, n_steps: int = 400, seed: int = 7) -> float:
@@ -328,7 +406,14 @@ def channel_anti_windup_gain(sys_d: ct.StateSpace, Ts: float, tracking_rad_s: fl
     A = np.asarray(sys_d.A)
     C = np.asarray(sys_d.C)
     ev = np.linalg.eigvals(A)
-    target = np.where(np.abs(ev) > 0.9999, np.exp(-tracking_rad_s * Ts), ev)
+    target = ev.copy()
+    k = 0
+    for i in np.argsort(-np.abs(ev)):
+        if abs(ev[i]) > 0.9999:
+            # repeated integrators (w_Td with a PI zero) get distinct rates 1, 1.25, ...
+            # times tracking_rad_s: place_poles needs distinct poles for a single output
+            target[i] = np.exp(-(1.0 + 0.25 * k) * tracking_rad_s * Ts)
+            k += 1
     if A.shape[0] == 1:
         return ((A[0, 0] - target[0].real) / C[0, 0]) * np.ones((1, 1))
     res = ssig.place_poles(A.T, C.T, target)
