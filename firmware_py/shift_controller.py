@@ -197,13 +197,22 @@ def load_hinf_coefficients(path: str | Path = DEFAULT_COEFFICIENTS) -> HinfCoeff
 
 
 def _entry_map(block: StateSpaceBlock) -> list:
-    """m (n): x0 = m w minimises |(A-I)x0|^2 + eps|x0|^2 s.t. C x0 = w (SISO block, load time)."""
+    """m (n): x0 = m w is a stationary state ((A - I) x0 = 0) with output C x0 = w (SISO block,
+    load time). With an integrator, x0 lies on the eigenvector of the eigenvalue 1 (the null
+    space of A - I, from the SVD), which is exactly stationary; otherwise the least-squares
+    solution of min |(A-I)x0|^2 + eps|x0|^2 s.t. C x0 = w."""
     import numpy as np  # load time only
 
     A = np.array(block.A)
     C = np.array(block.C)
     n = A.shape[0]
     AmI = A - np.eye(n)
+    _u, sv, vt = np.linalg.svd(AmI)
+    v = vt[-1]
+    cv = float(C[0] @ v)
+    if sv[-1] < 1e-9 * max(float(sv[0]), 1e-30) and (n == 1 or sv[-2] > 1e-6 * float(sv[0])) \
+            and abs(cv) > 1e-9 * float(np.linalg.norm(C)):
+        return [float(x) for x in v / cv]
     H = AmI.T @ AmI
     H = H + 1e-9 * max(float(np.max(np.diag(H))), 1e-30) * np.eye(n)
     kkt = np.block([[H, C.T], [C, np.zeros((1, 1))]])

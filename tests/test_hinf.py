@@ -59,14 +59,35 @@ def test_gamma_bound_and_achieved_norm(dz):
 
 
 def test_shaped_and_achieved_crossover(dz):
-    """Shaped-plant and achieved loop crossovers of both loops lie between 3 and 8 Hz
-    (desired 5 Hz, Fig 13)."""
+    """Slip loop: the shaped plant crosses at the desired 5 Hz of G_d (Fig 13) and the achieved
+    loop between 3 and 8 Hz. Drive-torque loop: the achieved crossover lies between 2 and 5 Hz,
+    below the 6.4 Hz clutch-actuator mode the synthesis plant contains (a 5 Hz T_d crossover
+    against it leaves no phase margin, see test_eq27_only_design_unstable_behind_actuator)."""
     c = dz.checks
     print("shaped:", c["shaped_crossover_hz"], "loop:", c["loop_crossover_hz"])
     for key in ("shaped_crossover_hz", "loop_crossover_hz"):
         for name, xs in c[key].items():
             assert xs, f"{key} {name}: no crossover"
-            assert 3.0 <= xs[0] <= 8.0, f"{key} {name}: {xs}"
+    assert c["shaped_crossover_hz"]["slip"][0] == pytest.approx(5.0, rel=0.02)
+    assert 3.0 <= c["loop_crossover_hz"]["slip"][0] <= 8.0
+    assert 2.0 <= c["loop_crossover_hz"]["drive_torque"][0] <= 5.0
+    assert c["loop_crossover_hz"]["drive_torque"][0] < hinf.ActuatorSpec().clutch_wn_rad_s / (2 * np.pi)
+
+
+def test_eq27_only_design_unstable_behind_actuator(p, dz):
+    """The hypothesis behind the actuator-aware design: a controller synthesised on eq 27 alone
+    (T_c2 instantaneous, 5 Hz on both channels) is unstable once the identified clutch actuator
+    (40 rad/s, zeta 0.2), the 2 ms PMSM lag and the delay sit between it and the plant; the
+    committed design (synthesised on that plant) is stable on it with damping > 0.15."""
+    old = hinf.design(p, hinf.ShapingSpec(drive_torque_crossover_hz=5.0, actuator_zeta_num=None), act=None)
+    Gact = hinf.actuated_plant(old.G, hinf.ActuatorSpec())
+    poles_old = ct.feedback(Gact * old.K, np.eye(2)).poles()
+    poles_new = ct.feedback(Gact * dz.K, np.eye(2)).poles()
+    print(f"eq-27-only design: max Re {poles_old.real.max():.3f} 1/s; actuator-aware: {poles_new.real.max():.3f} 1/s, "
+          f"min damping {np.min(-poles_new.real / np.abs(poles_new)):.3f}")
+    assert poles_old.real.max() > 0.0
+    assert poles_new.real.max() < 0.0
+    assert np.min(-poles_new.real / np.abs(poles_new)) > 0.15
 
 
 def test_integral_action(dz):
@@ -110,7 +131,25 @@ def test_robust_to_plant_changes(p, dz, change):
     see docs/hinf_design.md.)"""
     q = replace(p, **{k: getattr(p, k) * v for k, v in change.items()})
     A, B, C, D, _E = reduced_state_space(q)
-    Gz = ct.c2d(ct.ss(A, B, C, D), hinf.TS_S, "zoh")
+    Gz = ct.c2d(hinf.actuated_plant(ct.ss(A, B, C, D), dz.act, pade=False), hinf.TS_S, "zoh")
+    rho = hinf.spectral_radius(hinf.discrete_closed_loop(Gz, dz.Kd, 1))
+    print(change, f"rho = {rho:.6f}")
+    assert rho < 1.0
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{"clutch_wn_rad_s": 30.0}, {"clutch_wn_rad_s": 50.0}, {"clutch_zeta": 0.1}, {"clutch_zeta": 0.4},
+     {"ps_tau_s": 0.005}],
+)
+def test_robust_to_actuator_changes(p, dz, change):
+    """The fixed controller stabilises the sampled loop (one-tick delay) when the clutch
+    actuator is slower/faster (30 / 50 rad/s against the identified 40), less/more damped
+    (zeta 0.1 / 0.4 against 0.2) or the PMSM lag is 5 ms: the spread of the bench
+    identification (36-43 rad/s, 0.18-0.24) with margin."""
+    A, B, C, D, _E = reduced_state_space(p)
+    act = replace(dz.act, **change)
+    Gz = ct.c2d(hinf.actuated_plant(ct.ss(A, B, C, D), act, pade=False), hinf.TS_S, "zoh")
     rho = hinf.spectral_radius(hinf.discrete_closed_loop(Gz, dz.Kd, 1))
     print(change, f"rho = {rho:.6f}")
     assert rho < 1.0
