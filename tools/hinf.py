@@ -470,6 +470,12 @@ def coefficients_document(dz: HinfDesign, params_path: Path) -> dict:
             "sensitivity_peak": c["sensitivity_peak"],
             "margins": c["margins"],
         },
+        "design_plant": (
+            {"model": "eq 27 behind the actuators (tools/hinf.py actuated_plant)",
+             **{k: getattr(dz.act, k) for k in ("clutch_wn_rad_s", "clutch_zeta", "ps_tau_s", "delay_s",
+                                                "pade_order")}}
+            if dz.act is not None else {"model": "eq 27"}
+        ),
         "discretisation": "tustin, prewarp at the desired crossover",
         "convention": (
             "input e = [slip_ref - slip, T_d_ref - T_d] (rad/s, Nm); output Delta u = "
@@ -573,6 +579,10 @@ def _report(dz: HinfDesign) -> str:
             f"loop-at-a-time at {name}: GM {m['gain_margin_db']:.1f} dB, PM {m['phase_margin_deg']:.1f} deg "
             f"at {m['gain_crossover_hz']:.2f} Hz"
         )
+    if dz.act is not None:
+        a = dz.act
+        lines.insert(2, f"design plant: eq 27 behind clutch actuator {a.clutch_wn_rad_s:.1f} rad/s zeta {a.clutch_zeta:.2f}, "
+                        f"PMSM lag {1e3 * a.ps_tau_s:.1f} ms, delay {1e3 * a.delay_s:.2f} ms (Pade {a.pade_order})")
     lines += [
         f"peak |S| = {c['sensitivity_peak']:.3f}, peak |T| = {c['complementary_sensitivity_peak']:.3f}",
         f"closed-loop min damping = {c['closed_loop_min_damping']:.3f}",
