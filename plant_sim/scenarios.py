@@ -176,7 +176,7 @@ class UpshiftScenario(Scenario):
 
 
 SCENARIO_NAMES = ("idle", "launch-forward", "launch-backward", "upshift-validation", "tieup",
-                  "demo", "e2e")
+                  "demo", "e2e", "endurance")
 
 
 def make_scenario(name: str, *, mu_model_error: float | None = None,
@@ -198,4 +198,7 @@ def make_scenario(name: str, *, mu_model_error: float | None = None,
         return UpshiftScenario("tieup", EXP_TIEUP, 12.0, inertia_phase_control=0, settle_after_s=1.5,
                                mu_model_error=-0.4 if mu_model_error is None else mu_model_error,
                                mu_physical_scale=mu_physical_scale)
+    if name == "endurance":                  # repeated up/down shifts (plant_sim/endurance_scenario.py)
+        from .endurance_scenario import make_endurance_scenario
+        return make_endurance_scenario()
     raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)}")

@@ -19,7 +19,12 @@ _cache: dict = {}
 
 def _row(case: str, phase: str) -> fc.CampaignRow:
     if (case, phase) not in _cache:
-        _cache[(case, phase)] = fc.run_case(case, phase)
+        if phase == "torque" and not _cache:
+            # the default rows in one go on two worker processes (independent, deterministic runs)
+            for row in fc.run_campaign(fc.CASES, ("torque",), jobs=2):
+                _cache[(row.fault, row.phase)] = row
+        else:
+            _cache[(case, phase)] = fc.run_case(case, phase)
     return _cache[(case, phase)]
 
 

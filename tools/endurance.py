@@ -1,0 +1,140 @@
+"""``brdct benchmark endurance``: firmware and plant as two OS processes in real-time mode over
+CAN for a configurable duration (default 60 s) of repeated up/down shifts (plant scenario
+``endurance``), then the figures: tick lateness p50/p99/p99.9/max and overruns per process,
+missed frames (receive supervision: lost, stale/timeouts, out of order, repeated, CRC) on
+both sides, the shifts done, and the CPU use of each process (user + system time from
+``os.wait4``'s rusage of that child, over its wall time).
+
+The launcher is the same two-process arrangement as ``brdct bench`` (tools.bench_launcher:
+``python -m firmware_py`` and ``python -m plant_sim`` on one bus); it is repeated here only
+because per-process CPU needs ``os.wait4`` on each child, which run_bench does not expose.
+Benchmarks print numbers and assert nothing; this machine is shared, so the figures are those
+of a noisy host (docs/faults.md).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from tools.bench_launcher import resolve_bus
+
+
+def _wait(proc: subprocess.Popen, timeout_s: float):
+    """os.wait4 on one child with a timeout (polling WNOHANG); returns (returncode, rusage)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
+        if pid == proc.pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            return proc.returncode, ru
+        if time.monotonic() > deadline:
+            raise subprocess.TimeoutExpired(proc.args, timeout_s)
+        time.sleep(0.05)
+
+
+def run_endurance(duration_s: float, out: Path, *, bus: str = "auto", channel: str | None = None,
+                  realtime_setup: bool = True, cpus: list[int] | None = None) -> dict:
+    iface, ch = resolve_bus(bus, channel)
+    out.mkdir(parents=True, exist_ok=True)
+    py = sys.executable
+    common = ["--bus", iface, "--channel", ch, "--clock", "realtime", "--variant", "brdct"]
+    fw_cmd = [py, "-m", "firmware_py", *common, "--out", str(out)]
+    if realtime_setup:
+        fw_cmd.append("--realtime-setup")
+        for c in cpus or ():
+            fw_cmd += ["--cpu", str(c)]
+    pl_cmd = [py, "-m", "plant_sim", *common, "--scenario", "endurance", "--out", str(out),
+              "--max-seconds", str(duration_s), "--quiet"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    t0 = time.monotonic()
+    fw = subprocess.Popen(fw_cmd, env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    time.sleep(0.3)
+    pl = subprocess.Popen(pl_cmd, env=env, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    interrupted = False
+    try:
+        pl_rc, pl_ru = _wait(pl, duration_s * 3 + 60.0)
+        t_pl = time.monotonic() - t0
+        fw_rc, fw_ru = _wait(fw, 30.0)
+    except (KeyboardInterrupt, subprocess.TimeoutExpired):
+        interrupted = True
+        for p in (pl, fw):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        pl_rc, pl_ru = _wait(pl, 10.0) if pl.returncode is None else (pl.returncode, None)
+        fw_rc, fw_ru = _wait(fw, 10.0) if fw.returncode is None else (fw.returncode, None)
+        t_pl = time.monotonic() - t0
+    wall = time.monotonic() - t0
+    res = {"duration_s": duration_s, "bus": iface, "channel": ch, "wall_s": wall, "interrupted": interrupted,
+           "plant_exit": pl_rc, "firmware_exit": fw_rc,
+           "plant_stderr_tail": (pl.stderr.read() if pl.stderr else "").splitlines()[-5:],
+           "firmware_stderr_tail": (fw.stderr.read() if fw.stderr else "").splitlines()[-5:]}
+    for name, ru, w in (("plant", pl_ru, t_pl), ("firmware", fw_ru, wall - 0.3)):
+        if ru is not None:
+            cpu = ru.ru_utime + ru.ru_stime
+            res[f"{name}_cpu"] = {"user_s": ru.ru_utime, "system_s": ru.ru_stime, "cpu_fraction": cpu / w if w else 0.0,
+                                  "involuntary_ctx_switches": ru.ru_nivcsw, "voluntary_ctx_switches": ru.ru_nvcsw}
+    for name in ("plant_summary.json", "firmware_summary.json"):
+        p = out / name
+        if p.exists():
+            res[name.split("_")[0]] = json.loads(p.read_text())
+    (out / "endurance.json").write_text(json.dumps(res, indent=2, default=str))
+    return res
+
+
+def _us(x) -> str:
+    return f"{x * 1e6:9.1f}" if isinstance(x, (int, float)) else "        -"
+
+
+def format_report(res: dict) -> str:
+    fw = res.get("firmware", {})
+    pl = res.get("plant", {})
+    lines = [f"endurance: {res['duration_s']:.0f} s real time, bus {res['bus']}, wall {res['wall_s']:.1f} s, "
+             f"exits plant {res['plant_exit']} firmware {res['firmware_exit']}"]
+    lines.append(f"{'process':<10}{'ticks':>9}{'late p50 us':>12}{'p99 us':>10}{'p99.9 us':>10}{'max us':>10}"
+                 f"{'overruns':>10}{'compute p99 us':>16}{'CPU %':>8}")
+    for name, d in (("firmware", fw.get("deadline", {})), ("plant", pl.get("plant_tick_compute", {}))):
+        cpu = res.get(f"{name}_cpu", {}).get("cpu_fraction")
+        lines.append(f"{name:<10}{d.get('ticks', 0):>9}{_us(d.get('lateness_p50_s'))}  {_us(d.get('lateness_p99_s'))}"
+                     f"{_us(d.get('lateness_p999_s'))}{_us(d.get('lateness_max_s'))}{d.get('overruns', 0):>10}"
+                     f"{_us(d.get('compute_p99_s')):>16}{(cpu or 0) * 100:8.1f}")
+    frx = fw.get("rx", {})
+    prx = pl.get("plant_rx", {})
+    lines.append(f"missed frames: firmware rx lost {frx.get('lost')} stale {frx.get('stale')} out-of-order "
+                 f"{frx.get('out_of_order')} repeated {frx.get('repeated')} crc {frx.get('crc_error')}; "
+                 f"plant rx lost {prx.get('lost')} stale {prx.get('stale')} out-of-order {prx.get('out_of_order')}"
+                 f"; plant command timeouts {pl.get('plant_cmd_timeouts')}")
+    lines.append(f"shifts: {pl.get('upshifts')} up, {pl.get('downshifts')} down, {pl.get('fault_resets')} fault "
+                 f"resets; firmware final phase {fw.get('final_phase')}, fault code {fw.get('fault_code')}; "
+                 f"scenario: {pl.get('reason')}")
+    for line in fw.get("realtime", []):
+        lines.append(f"firmware realtime: {line}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="brdct benchmark endurance", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="real-time duration [s] (default 60)")
+    ap.add_argument("--bus", default="auto")
+    ap.add_argument("--channel", default=None)
+    ap.add_argument("--out", default="out/endurance")
+    ap.add_argument("--no-realtime-setup", action="store_true",
+                    help="do not try SCHED_FIFO / mlockall / affinity in the firmware")
+    ap.add_argument("--cpu", type=int, action="append", default=None, help="firmware CPU affinity (repeatable)")
+    args = ap.parse_args(argv)
+    if not args.duration > 0:
+        print(f"brdct benchmark endurance: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
+        return 2
+    res = run_endurance(args.duration, Path(args.out), bus=args.bus, channel=args.channel,
+                        realtime_setup=not args.no_realtime_setup, cpus=args.cpu)
+    print(format_report(res))
+    return 0 if res["plant_exit"] == 0 and res["firmware_exit"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
