@@ -535,12 +535,13 @@ def write_plots(dz: HinfDesign, out_dir: Path) -> list[Path]:
     plt.close(fig)
     paths.append(p1)
 
-    cl = ct.feedback(dz.G * dz.K, np.eye(2))
+    Gp = dz.G_design if dz.G_design is not None else dz.G
+    cl = ct.feedback(Gp * dz.K, np.eye(2))
     fig, ax = plt.subplots(figsize=(6.5, 4.2), dpi=90)
     for sys_, style, name in (
-        (dz.G, "C0", "G (plant, eq 27)"),
+        (Gp, "C0", "G (eq 27 + actuators)" if dz.act is not None else "G (plant, eq 27)"),
         (dz.Gs, "C1", "G_s = G W (shaped)"),
-        (dz.G * dz.K, "C2", "G K (loop)"),
+        (Gp * dz.K, "C2", "G K (loop)"),
         (cl, "C3", "closed loop"),
     ):
         sv = singular_values(sys_, w)
