@@ -341,3 +341,52 @@ def test_planner_rejects_bad_duration():
         SlipReferencePlanner().start(10.0, 0.0)
     with pytest.raises(ValueError, match="ramp_s"):
         DriveTorqueReferencePlanner().start(1.0, 2.0, 0.0, -1.0)
+
+
+def _td_step_behind_actuator(coeffs, n=1600, step_Nm=50.0):
+    """Linear sampled loop: runtime controller -> one tick delay -> eq 27 behind the identified
+    actuators (ZOH), deviation coordinates from rest; T_d reference steps by step_Nm."""
+    from tools import hinf
+
+    p = load_drivetrain_params(ROOT / "params" / "bench_brdct.toml")
+    A, B, C, D, _E = reduced_state_space(p)
+    Gz = ct.c2d(hinf.actuated_plant(ct.ss(A, B, C, D), hinf.ActuatorSpec(), pade=False), TS, "zoh")
+    Ad, Bd, Cd = (np.asarray(m) for m in (Gz.A, Gz.B, Gz.C))
+    k = HinfShiftController(coeffs)
+    k.set_limits(-150.0, 150.0, 0.0, 150.0)
+    k.enter(0.0, 0.0, 0.0, 75.0, 0.0, 75.0)       # clutch working point 75 Nm: no clamp at 0
+    x = np.zeros(Ad.shape[0])
+    u_prev = np.zeros(2)
+    y_log = np.zeros((n, 2))
+    for i in range(n):
+        y = Cd @ x
+        k.step(0.0, y[0], step_Nm, y[1], 0.0, 75.0)
+        x = Ad @ x + Bd @ u_prev
+        u_prev = np.array([k.T_ps_cmd, k.T_c2_cmd - 75.0])
+        y_log[i] = y
+    return y_log
+
+
+def test_drive_torque_step_behind_identified_actuator(coeffs):
+    """With the clutch actuator identified on the bench (40 rad/s, zeta 0.2), the PMSM lag and one
+    tick of delay in the loop, a 50 Nm drive-torque reference step settles (within 2 % after
+    0.6 s, overshoot < 30 %) and moves the slip by less than 1 rad/s. The former controller
+    synthesised on eq 27 alone is unstable on the same loop (|T_d| beyond 10x the step within
+    2 s, bounded only by the command limits)."""
+    from tools import hinf
+
+    y = _td_step_behind_actuator(coeffs)
+    t = np.arange(len(y)) * TS
+    over = (np.max(y[:, 1]) - 50.0) / 50.0
+    late = np.max(np.abs(y[t > 0.6, 1] - 50.0))
+    print(f"committed design: overshoot {100 * over:.1f} %, |error| after 0.6 s {late:.2f} Nm, "
+          f"max |slip| {np.max(np.abs(y[:, 0])):.3f} rad/s")
+    assert over < 0.3
+    assert late < 1.0
+    assert np.max(np.abs(y[:, 0])) < 1.0
+    p = load_drivetrain_params(ROOT / "params" / "bench_brdct.toml")
+    old = hinf.design(p, hinf.ShapingSpec(drive_torque_crossover_hz=5.0, actuator_zeta_num=None), act=None)
+    doc = hinf.coefficients_document(old, ROOT / "params" / "bench_brdct.toml")
+    y_old = _td_step_behind_actuator(coefficients_from_document(json.loads(json.dumps(doc))), n=4000)
+    print(f"eq-27-only design: max |T_d| {np.max(np.abs(y_old[:, 1])):.0f} Nm")
+    assert np.max(np.abs(y_old[:, 1])) > 500.0

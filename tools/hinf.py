@@ -2,7 +2,10 @@
 
 Procedure (McFarlane & Glover 1990; Skogestad & Postlethwaite 2005, sec 9.4):
 
-1. Plant G(s): eq 27 (tools.reduced_model), u = [T_ps, T_c2] (Nm), y = [slip (rad/s), T_d (Nm)].
+1. Plant G(s): eq 27 (tools.reduced_model), u = [T_ps, T_c2] (Nm), y = [slip (rad/s), T_d (Nm)],
+   synthesised behind the command dynamics identified on the bench (:class:`ActuatorSpec`,
+   :func:`actuated_plant`: clutch actuator 40 rad/s zeta 0.2, PMSM lag 2 ms, 0.75 ms Pade delay);
+   a controller designed on eq 27 alone is unstable behind them (docs/hinf_design.md sec 1b).
 2. Pre-compensator W(s) = W_dec * W_1(s) (eq 28, G_s = G W; the paper writes W G, for a MIMO
    input-side pre-compensator the product is G W):
    * W_dec: static decoupler [[1, d12], [0, 1]] with d12 = -G_12(0)/G_11(0): T_ps follows
@@ -13,7 +16,9 @@ Procedure (McFarlane & Glover 1990; Skogestad & Postlethwaite 2005, sec 9.4):
      an integrator (T_d responds statically to T_c2 below the shuffle mode) times the
      shaping filter N(s) = (s^2 + 2 zeta_n w_n s + w_n^2)/w_n^2 / ((s/z_d + 1)(s/(3 w_n) + 1))
      with zeta_n = max(zeta_plant, 0.5) and z_d = k_d/c_d the drive-shaft zero of G_22: it
-     inverts G_22's dynamics so that G_s22 ~ w_c/s up to 3 w_n. If the shuffle mode is well
+     inverts G_22's dynamics so that G_s22 ~ w_Td/s up to 3 w_n (w_Td: drive_torque_crossover_hz,
+     7 Hz asymptote; the actuator rolls it off so the T_d loop crosses at ~2.9 Hz), times
+     N_a(s), zeros at the actuator mode with zeta 0.5 and poles at twice its frequency. If the shuffle mode is well
      damped (bench file: c_d = 300 Nms/rad, zeta 0.70 while slipping) the zeros cancel it;
      if it is lightly damped (c_d = 40: zeta 0.09) they are not placed on the plant poles but
      at zeta 0.5, and the high loop gain near w_n pulls the closed-loop poles onto them
