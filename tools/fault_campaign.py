@@ -71,7 +71,7 @@ CASES = tuple(EXPECTED)
 #: rows whose documented outcome differs from their fault's default (docs/faults.md says why);
 #: code 0 = not detectable in that phase
 EXPECTED_PHASE = {
-    ("actuator_stall", "inertia"): (None, SAFE, 250.0),
+    ("actuator_stall", "inertia"): (0, NONE, math.inf),    # seized closed: the shift completes
     ("speed_dropout", "launch"): (None, SAFE, 40.0),
     ("encoder_loss", "inertia"): (fm.FAULT_FORCE_NOISY2, SAFE, 40.0),
     ("actuator_slow", "inertia"): (0, NONE, math.inf),
