@@ -359,8 +359,13 @@ class TcuApplication:
         self.ref_slip = self.slip_plan.sample(phase_time)
         self.ref_Td = self.td_plan.sample(phase_time)
         rate = self.slip_plan.sample_rate(phase_time)
-        T_ps_ff = pin.driver_torque_Nm
-        T_c2_ff = T_ps_ff - self.s.J_ps * rate          # J_ps d(slip)/dt ~ T_ps - T_c (eq 23)
+        # feed-forward: the static inverse of eq 27 for both references (docs/hinf_design.md 8.2):
+        # vehicle a_d = T_d/J_v; output shaft J_out a_d = i T_c - T_d; PS J_ps (d slip/dt + i a_d) = T_ps - T_c
+        s = self.s
+        i_on = s.i2 if self.pout.oncoming == 2 else s.i1
+        a_d = self.ref_Td / s.J_v
+        T_c2_ff = (self.ref_Td + s.J_out * a_d) / i_on
+        T_ps_ff = T_c2_ff + s.J_ps * (rate + i_on * a_d)
         self.hinf.step(self.ref_slip, slip, self.ref_Td, self.td_est.T_d, T_ps_ff, T_c2_ff)
 
     def _power_source(self, role: int) -> None:
