@@ -23,7 +23,16 @@ run_pytest "$PY" -m pytest -m "not vcan" -q
 host_rc=$?
 
 echo "== end-to-end over SocketCAN vcan0"
-VM=${BRDCT_VCAN_VM:-../shared/vcan-vm/run}
+# the VM helper lives in shared/ beside the checkout (../shared); BRDCT_VCAN_VM overrides
+VM=${BRDCT_VCAN_VM:-}
+if [ -z "$VM" ]; then
+    d=$(pwd)
+    while [ "$d" != "/" ]; do
+        d=$(dirname "$d")
+        if [ -f "$d/shared/vcan-vm/run" ]; then VM="$d/shared/vcan-vm/run"; break; fi
+    done
+fi
+VM=${VM:-../shared/vcan-vm/run}
 vcan_rc=0
 if [ -e /sys/class/net/vcan0 ]; then
     run_pytest "$PY" -m pytest -m vcan -q -rs tests/test_bench_e2e.py
