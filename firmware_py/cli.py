@@ -28,6 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--strategy", default=str(DEFAULT_STRATEGY), help="shift strategy file")
     ap.add_argument("--coefficients", default=None, help="generated H-inf coefficients (JSON)")
     ap.add_argument("--out", default=None, help="directory for signals, events and summary")
+    ap.add_argument("--peer-timeout", type=float, default=10.0,
+                    help="lockstep: seconds without the plant's tick before giving up (flushes logs)")
     ap.add_argument("--realtime-setup", action="store_true",
                     help="try SCHED_FIFO, CPU affinity, mlockall, frozen GC (reports what it could set)")
     ap.add_argument("--cpu", type=int, action="append", default=None, help="CPU for affinity (repeatable)")
@@ -75,7 +77,8 @@ def main(argv=None) -> int:
         node.close()
         return 2
     signal.signal(signal.SIGTERM, _terminate)
-    proc = TcuProcess(app, node, FirmwareConfig(clock=args.clock, out_dir=out))
+    proc = TcuProcess(app, node, FirmwareConfig(clock=args.clock, out_dir=out,
+                                                lockstep_timeout_s=args.peer_timeout))
     if args.realtime_setup:
         from brdct_common.realtime import configure_realtime
         rep = configure_realtime(priority=args.priority, cpus=args.cpu)

@@ -30,7 +30,8 @@ SIGNAL_COLUMNS = ("time_s", "phase", "gear", "target_gear", "role1", "role2", "p
 class FirmwareConfig:
     clock: str = "lockstep"
     out_dir: Path | None = None
-    lockstep_timeout_s: float = 30.0
+    lockstep_timeout_s: float = 10.0   # lockstep: the plant is gone when it is silent this long
+    startup_timeout_s: float = 120.0   # ... except before its first tick (slow start-up in the VM)
     idle_exit_s: float = 5.0          # real time: exit when the bus has been silent this long
     record_signals: bool = True
 
@@ -52,6 +53,7 @@ class TcuProcess:
         self.c_diag = cb["TCU_DIAG"]
         self._last_phase = -1
         self._last_fault = 0
+        self._tpa_seen = 0
         self.realtime_report = None
 
     def _send(self, t: float, tick: int) -> None:
@@ -75,6 +77,11 @@ class TcuProcess:
             self.events.append({"t": round(t, 5), "tick": a.ticks, "event": "fault",
                                 "code": a.pin.fault_code, "flags": a.faults.flags})
             self._last_fault = a.pin.fault_code
+        tpa = a.tpa.log
+        while self._tpa_seen < len(tpa):          # touch-point adaptation steps, with their tick
+            self.events.append({"t": round(t, 5), "tick": a.ticks, "event": "touch_point",
+                                "entry": tpa[self._tpa_seen]})
+            self._tpa_seen += 1
         if self.signals is None:
             return
         row = self.signals.row
@@ -140,7 +147,8 @@ class TcuProcess:
             if cfg.clock == "lockstep":
                 expected = 0
                 while True:
-                    node.wait_plant_tick(expected, expected * dt, cfg.lockstep_timeout_s)
+                    node.wait_plant_tick(expected, expected * dt, cfg.startup_timeout_s if expected == 0
+                                         else cfg.lockstep_timeout_s)
                     if node.stop_requested:
                         end_reason = "plant requested stop"
                         break
@@ -186,7 +194,8 @@ class TcuProcess:
             "end_reason": end_reason, "error": error,
             "final_phase": Phase(a.pout.phase).name, "final_gear": a.pout.gear,
             "shift_count": a.pout.shift_count, "abort_count": a.pout.abort_count,
-            "fault_code": a.pin.fault_code,
+            "fault_code": a.pin.fault_code, "fault_latched": a.faults.latched,
+            "fault_flags": a.faults.flags,
             "deadline": self.monitor.summary(),
             "rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,
                    "out_of_order": rx.out_of_order, "crc_error": rx.crc_error,

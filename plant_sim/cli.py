@@ -33,9 +33,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mu-physical-scale", type=float, default=1.0,
                     help="scale of the physical disk mu (the 'physical mu deviates' case)")
     ap.add_argument("--disturbance-observer", action="store_true")
+    ap.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                    help="inject a fault: KIND[,trigger=time|launch|torque|inertia][,delay=S][,duration=S]"
+                         "[,clutch=1|2][,value=X] (repeatable; kinds in docs/faults.md)")
     ap.add_argument("--out", default=None, help="output directory for recordings and summary")
     ap.add_argument("--record", default="blf,log", help="CAN log formats (blf, asc, log), comma separated")
     ap.add_argument("--max-seconds", type=float, default=None, help="stop after this simulated time")
+    ap.add_argument("--peer-timeout", type=float, default=10.0,
+                    help="lockstep: seconds without the firmware's answer before giving up (flushes logs)")
     ap.add_argument("--realtime-setup", action="store_true",
                     help="try SCHED_FIFO, CPU affinity, mlockall, frozen GC (reports what it could set)")
     ap.add_argument("--cpu", type=int, action="append", default=None, help="CPU for affinity (repeatable)")
@@ -65,6 +70,13 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"brdct plant: {exc}", file=sys.stderr)
         return 2
+    events = []
+    try:
+        from .fault_injection import parse_fault_spec
+        events = [parse_fault_spec(spec) for spec in args.fault]
+    except ValueError as exc:
+        print(f"brdct plant: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else None
     if out is not None:
         try:
@@ -85,10 +97,16 @@ def main(argv=None) -> int:
         formats = tuple(f.strip() for f in args.record.split(",") if f.strip())
         recorder = CanRecorder(out, basename="can", formats=formats)
     node = CanNode(bus, "BENCH", recorder=recorder)
+    if events:
+        from brdct_common.bus_faults import BusFaultInjector
+        from .fault_injection import FaultSchedule
+        inj = BusFaultInjector("tx").attach(node) if any(e.kind.startswith("bus_") for e in events) else None
+        scenario.fault_schedule = FaultSchedule(events, bus_plant=inj)
     node.virtual_time = True   # one time base (the loop clock) for every recorded frame
     max_ticks = int(args.max_seconds / params.integration.tick_s) if args.max_seconds else None
     proc = PlantProcess(Bench(params), scenario, node,
-                        PlantConfig(clock=args.clock, out_dir=out, max_ticks=max_ticks))
+                        PlantConfig(clock=args.clock, out_dir=out, max_ticks=max_ticks,
+                                    lockstep_timeout_s=args.peer_timeout))
 
     if args.realtime_setup:
         from brdct_common.realtime import configure_realtime

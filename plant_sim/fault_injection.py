@@ -209,6 +209,34 @@ class FaultCampaignScenario(UpshiftScenario):
             self.finish(t, True, "observation window over")
 
 
+def parse_fault_spec(spec: str) -> FaultEvent:
+    """Command-line fault: ``KIND[,trigger=T][,delay=S][,duration=S][,clutch=N][,value=X]``,
+    e.g. ``force_stuck,trigger=torque,delay=0.02`` (``brdct plant --fault``/``brdct bench --fault``).
+    Errors name the offending part."""
+    parts = [p.strip() for p in spec.split(",") if p.strip()]
+    if not parts:
+        raise ValueError("empty --fault specification")
+    kw: dict = {}
+    for part in parts[1:]:
+        if "=" not in part:
+            raise ValueError(f"--fault {spec!r}: {part!r} is not key=value")
+        key, val = part.split("=", 1)
+        try:
+            if key == "trigger":
+                kw["trigger"] = val
+            elif key in ("delay", "duration"):
+                kw[f"{key}_s"] = float(val)
+            elif key == "clutch":
+                kw["clutch"] = int(val)
+            elif key == "value":
+                kw["value"] = float(val)
+            else:
+                raise ValueError(f"unknown key {key!r} (trigger, delay, duration, clutch, value)")
+        except ValueError as exc:
+            raise ValueError(f"--fault {spec!r}: {key}={val!r}: {exc}") from None
+    return FaultEvent(parts[0], **kw)
+
+
 def campaign_scenario(events, observe_s: float = 0.4, recover: bool = False) -> FaultCampaignScenario:
     """A launch + up-shift with the given fault events (the ``brdct faults`` runs)."""
     return FaultCampaignScenario("fault-campaign", EXP_FAULT_CAMPAIGN, 12.0,
@@ -216,5 +244,5 @@ def campaign_scenario(events, observe_s: float = 0.4, recover: bool = False) -> 
                                  recover=recover)
 
 
-__all__ = ["FAULT_KINDS", "TRIGGERS", "FaultEvent", "FaultSchedule", "FaultCampaignScenario",
+__all__ = ["FAULT_KINDS", "TRIGGERS", "FaultEvent", "FaultSchedule", "FaultCampaignScenario", "parse_fault_spec",
            "campaign_scenario"]

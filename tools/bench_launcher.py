@@ -20,7 +20,8 @@ from pathlib import Path
 
 from brdct_common.transport import BUS_KINDS, vcan_available
 
-SCENARIOS = ("launch-forward", "launch-backward", "upshift-validation", "tieup", "demo", "e2e", "idle")
+SCENARIOS = ("launch-forward", "launch-backward", "upshift-validation", "tieup", "demo", "e2e", "idle",
+             "endurance")
 
 
 _run_seq = itertools.count()
@@ -139,6 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default=None, help="output directory (default out/<scenario>-<variant>)")
     ap.add_argument("--params", default=None, help="bench parameter file (default: the variant's)")
     ap.add_argument("--calibration", default=None, help="firmware calibration file (default: the variant's)")
+    ap.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                    help="fault injected by the plant: KIND[,trigger=..][,delay=S][,duration=S][,clutch=N][,value=X]")
     ap.add_argument("--no-report", action="store_true", help="skip the report after the run")
     ap.add_argument("--quiet", action="store_true")
     return ap
@@ -179,7 +182,14 @@ def main(argv=None) -> int:
     except BusOpenError as exc:
         print(f"brdct bench: {exc}", file=sys.stderr)
         return 3
-    extra_p = ["--params", args.params] if args.params else []
+    from plant_sim.fault_injection import parse_fault_spec
+    try:
+        for spec in args.fault:
+            parse_fault_spec(spec)
+    except ValueError as exc:
+        print(f"brdct bench: {exc}", file=sys.stderr)
+        return 2
+    extra_p = (["--params", args.params] if args.params else []) + [a for f in args.fault for a in ("--fault", f)]
     extra_f = ["--calibration", args.calibration] if args.calibration else []
     result = run_bench(args.scenario, out, bus=iface, channel=ch, clock=args.clock,
                        variant=args.variant, quiet=args.quiet, extra_plant=extra_p, extra_firmware=extra_f)
