@@ -7,6 +7,7 @@ import signal
 import sys
 from pathlib import Path
 
+from brdct_common.outdir import prepare_output_dir
 from brdct_common.paramfile import ParamError
 from brdct_common.transport import BUS_KINDS, BusOpenError, open_bus
 
@@ -79,12 +80,9 @@ def main(argv=None) -> int:
         return 2
     out = Path(args.out) if args.out else None
     if out is not None:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            (out / ".write-test").write_text("")
-            (out / ".write-test").unlink()
-        except OSError as exc:
-            print(f"brdct plant: cannot write output directory {out}: {exc.strerror}", file=sys.stderr)
+        problem = prepare_output_dir(out)
+        if problem:
+            print(f"brdct plant: {problem}", file=sys.stderr)
             return 2
     try:
         bus = open_bus(args.bus, args.channel)

@@ -127,6 +127,8 @@ class DrivetrainParams:
         """Eq 26 read at drive-shaft speed: J_c2,eq = i2^2 J_c2 + i1^2 J_c1 + J_d."""
         return self.i2 ** 2 * self.J_c2 + self.i1 ** 2 * self.J_c1 + self.J_d
 
+    J_c2eq = J_out     # the paper's name (eq 26)
+
 
 @dataclass(frozen=True)
 class RoadLoadParams:
@@ -242,6 +244,27 @@ def _conventional_pack(s: Section) -> ConventionalPack:
     return pack
 
 
+def drivetrain_params(data: dict, src: str) -> DrivetrainParams:
+    """Validate the [drivetrain] table of a parsed bench file (also used by the H-inf design tool)."""
+    d = Section(data, src, "drivetrain")
+    drivetrain = DrivetrainParams(
+        J_ps=d.positive("J_ps_kgm2"), J_c1=d.positive("J_c1_kgm2"), J_c2=d.positive("J_c2_kgm2"),
+        J_d=d.positive("J_d_kgm2"), r1=d.positive("r1"), r2=d.positive("r2"),
+        rf1=d.positive("rf1"), rf2=d.positive("rf2"), k_d=d.positive("k_d_Nm_per_rad"),
+        c_d=d.nonnegative("c_d_Nms_per_rad"), vehicle_mass=d.positive("vehicle_mass_kg"),
+        wheel_radius=d.positive("wheel_radius_m"), J_wheels=d.nonnegative("J_wheels_kgm2"),
+        shaft1_gear=d.integer("shaft1_gear", minimum=1, maximum=5),
+        shaft2_gear=d.integer("shaft2_gear", minimum=2, maximum=6))
+    if drivetrain.shaft1_gear % 2 != 1:
+        raise d.error("shaft1_gear", "the odd shaft carries odd gears")
+    if drivetrain.shaft2_gear % 2 != 0:
+        raise d.error("shaft2_gear", "the even shaft carries even gears")
+    if drivetrain.i1 <= drivetrain.i2:
+        raise d.error("r1", "gear 1 must have a larger overall ratio than gear 2 (r1*rf1 > r2*rf2)")
+    d.finish()
+    return drivetrain
+
+
 def load_bench_params(path: str | Path) -> BenchParams:
     """Load and validate a bench parameter file. Raises ParamError naming file/section/key."""
     path = Path(path)
@@ -287,22 +310,7 @@ def load_bench_params(path: str | Path) -> BenchParams:
                             cooling=t.nonnegative("cooling_W_per_K"), ambient=t.number("ambient_C"))
     t.finish()
 
-    d = Section(data, src, "drivetrain")
-    drivetrain = DrivetrainParams(
-        J_ps=d.positive("J_ps_kgm2"), J_c1=d.positive("J_c1_kgm2"), J_c2=d.positive("J_c2_kgm2"),
-        J_d=d.positive("J_d_kgm2"), r1=d.positive("r1"), r2=d.positive("r2"),
-        rf1=d.positive("rf1"), rf2=d.positive("rf2"), k_d=d.positive("k_d_Nm_per_rad"),
-        c_d=d.nonnegative("c_d_Nms_per_rad"), vehicle_mass=d.positive("vehicle_mass_kg"),
-        wheel_radius=d.positive("wheel_radius_m"), J_wheels=d.nonnegative("J_wheels_kgm2"),
-        shaft1_gear=d.integer("shaft1_gear", minimum=1, maximum=5),
-        shaft2_gear=d.integer("shaft2_gear", minimum=2, maximum=6))
-    if drivetrain.shaft1_gear % 2 != 1:
-        raise d.error("shaft1_gear", "the odd shaft carries odd gears")
-    if drivetrain.shaft2_gear % 2 != 0:
-        raise d.error("shaft2_gear", "the even shaft carries even gears")
-    if drivetrain.i1 <= drivetrain.i2:
-        raise d.error("r1", "gear 1 must have a larger overall ratio than gear 2 (r1*rf1 > r2*rf2)")
-    d.finish()
+    drivetrain = drivetrain_params(data, src)
 
     r = Section(data, src, "road_load")
     road = RoadLoadParams(rolling_coeff=r.nonnegative("rolling_coeff", maximum=0.1),

@@ -143,7 +143,7 @@ def test_reduction_map_invertible(p):
         ("J_ps_kgm2", 0.0, "[drivetrain].J_ps_kgm2"),
         ("r2", "two", "[drivetrain].r2"),
         ("wheel_radius_m", float("nan"), "[drivetrain].wheel_radius_m"),
-        ("c_d_Nms_per_rad", None, "missing key [drivetrain].c_d_Nms_per_rad"),
+        ("c_d_Nms_per_rad", None, "[drivetrain].c_d_Nms_per_rad: missing"),
     ],
 )
 def test_param_validation_names_key(key, value, msg):

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from brdct_common.outdir import prepare_output_dir
 from brdct_common.transport import BUS_KINDS, vcan_available
 
 SCENARIOS = ("launch-forward", "launch-backward", "upshift-validation", "tieup", "demo", "e2e", "idle",
@@ -153,13 +154,9 @@ def main(argv=None) -> int:
         print(f"brdct bench: unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}", file=sys.stderr)
         return 2
     out = Path(args.out or f"out/{args.scenario}-{args.variant}")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        print(f"brdct bench: cannot write output directory {out}: {exc.strerror or exc}", file=sys.stderr)
+    problem = prepare_output_dir(out)
+    if problem:
+        print(f"brdct bench: {problem}", file=sys.stderr)
         return 2
     # check what can be checked before starting two processes: parameter files and the bus
     from brdct_common.paramfile import ParamError

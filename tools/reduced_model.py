@@ -20,104 +20,25 @@ Units: SI (kg m^2, Nm, rad/s, Nm/rad, Nms/rad, kg, m).
 
 from __future__ import annotations
 
-import math
-import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-#: Key in [drivetrain] of the bench parameter file -> attribute of :class:`DrivetrainParams`.
-DRIVETRAIN_KEYS = {
-    "J_ps_kgm2": "J_ps",
-    "J_c1_kgm2": "J_c1",
-    "J_c2_kgm2": "J_c2",
-    "J_d_kgm2": "J_d",
-    "r1": "r1",
-    "r2": "r2",
-    "rf1": "rf1",
-    "rf2": "rf2",
-    "k_d_Nm_per_rad": "k_d",
-    "c_d_Nms_per_rad": "c_d",
-    "vehicle_mass_kg": "vehicle_mass",
-    "wheel_radius_m": "wheel_radius",
-    "J_wheels_kgm2": "J_wheels",
-}
-
-
-@dataclass(frozen=True)
-class DrivetrainParams:
-    """Drivetrain parameters of Fig 11 (SI units).
-
-    J_ps, J_c1, J_c2, J_d: inertias of power source, clutch-1 shaft, clutch-2 shaft and output
-    shaft [kg m^2]; r1, r2: gear ratios; rf1, rf2: final gears; k_d [Nm/rad], c_d [Nms/rad]:
-    drive-shaft stiffness and damping; vehicle_mass [kg], wheel_radius [m], J_wheels [kg m^2].
-    """
-
-    J_ps: float
-    J_c1: float
-    J_c2: float
-    J_d: float
-    r1: float
-    r2: float
-    rf1: float
-    rf2: float
-    k_d: float
-    c_d: float
-    vehicle_mass: float
-    wheel_radius: float
-    J_wheels: float
-
-    @property
-    def i1(self) -> float:
-        """Overall ratio of the odd path, r1 * rf1 (clutch-1 shaft speed / drive-shaft speed)."""
-        return self.r1 * self.rf1
-
-    @property
-    def i2(self) -> float:
-        """Overall ratio of the even path, r2 * rf2 (clutch-2 shaft speed / drive-shaft speed)."""
-        return self.r2 * self.rf2
-
-    @property
-    def J_v(self) -> float:
-        """Vehicle inertia at the wheel, J_v = m r_w^2 + J_wheels [kg m^2]."""
-        return self.vehicle_mass * self.wheel_radius**2 + self.J_wheels
-
-    @property
-    def J_c2eq(self) -> float:
-        """Eq 26: J_c2,eq = (r2 rf2)^2 J_c2 + (r1 rf1)^2 J_c1 + J_d [kg m^2], at drive-shaft speed."""
-        return self.i2**2 * self.J_c2 + self.i1**2 * self.J_c1 + self.J_d
+# The drivetrain parameters and their validation are the plant's own (one definition of the
+# bench); the design tool reads the same [drivetrain] table of the bench parameter file.
+from plant_sim.params import DrivetrainParams, drivetrain_params, load_bench_params
 
 
 def load_drivetrain_params(path: str | Path) -> DrivetrainParams:
-    """Read and validate [drivetrain] of a bench parameter TOML file.
-
-    Every key of :data:`DRIVETRAIN_KEYS` must be present, a finite number and > 0; the error
-    names the offending key (e.g. ``[drivetrain].k_d_Nm_per_rad``) and the file.
-    """
-    path = Path(path)
-    with path.open("rb") as fh:
-        doc = tomllib.load(fh)
-    return drivetrain_params_from_mapping(doc, source=str(path))
+    """Read and validate [drivetrain] of a bench parameter TOML file (errors name file and key)."""
+    return load_bench_params(path).drivetrain
 
 
 def drivetrain_params_from_mapping(doc: dict, source: str = "<mapping>") -> DrivetrainParams:
     """Validate the parsed TOML document ``doc`` and build :class:`DrivetrainParams`."""
-    section = doc.get("drivetrain")
-    if not isinstance(section, dict):
+    if not isinstance(doc.get("drivetrain"), dict):
         raise ValueError(f"{source}: missing table [drivetrain]")
-    values = {}
-    for key, attr in DRIVETRAIN_KEYS.items():
-        if key not in section:
-            raise ValueError(f"{source}: missing key [drivetrain].{key}")
-        value = section[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{source}: [drivetrain].{key} must be a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value) or value <= 0.0:
-            raise ValueError(f"{source}: [drivetrain].{key} must be finite and > 0, got {value!r}")
-        values[attr] = value
-    return DrivetrainParams(**values)
+    return drivetrain_params(doc, source)
 
 
 def reduced_state_space(p: DrivetrainParams):

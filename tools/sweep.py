@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from brdct_common.outdir import prepare_output_dir
 from tools.experiments import COMFORT_JERK_MPS3   # 18 m/s^3 (Gillespie, paper [36])
 
 SWEEP_SCENARIOS = ("tieup", "upshift-validation")
@@ -478,13 +479,9 @@ def _progress_line(t0: float):
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     out: Path = args.out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        print(f"brdct sweep: cannot write output directory {out}: {exc.strerror or exc}", file=sys.stderr)
+    problem = prepare_output_dir(out)
+    if problem:
+        print(f"brdct sweep: {problem}", file=sys.stderr)
         return 2
     if args.address is not None:
         try:
