@@ -36,9 +36,8 @@ Per-tick code is allocation-free (ints, floats, preallocated lists).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 
-from .strategy import ShiftStrategy
+from .strategy import PlausibilityLimits, ShiftStrategy
 
 FAULT_NONE = 0
 FAULT_INPUT_TIMEOUT = 1          # control-relevant frames invalid after having been valid
@@ -102,33 +101,9 @@ REQ_RESET_FAULT = 6
 _ENDSTOP_COUNTS = 30             # encoder counts near the retracted end stop: no stall/slow check
 
 
-@dataclass(frozen=True)
-class PlausibilityLimits:
-    """Thresholds of the plausibility checks (defaults measured on the nominal bench runs:
-    docs/faults.md). Kept here, not in params/firmware_strategy.toml, until the integrator adds
-    a [fault_detection] extension there."""
-    stuck_ticks: int = 40                 # 20 ms bit-identical force reading
-    noise_dF_N: float = 60.0              # EWMA of |dF| per tick [N] (nominal max ~29 N)
-    noise_ewma_alpha: float = 0.05
-    zero_torque_Nm: float = 4.0           # |eq 15 torque| below the touch point (nominal < 0.8 Nm)
-    zero_torque_ticks: int = 20           # persistent 10 ms (drift and pulse loss are slow faults)
-    spring_warning_Nm: float = 1.5        # |residual| above this (below zero_torque_Nm): warning
-    zero_torque_q_fraction: float = 1.0   # "below the touch point": q < q_touch ...
-    zero_torque_q_min_fraction: float = -1.0  # ... (the sensor sees the spring on the end stop too)
-    mu_impossible: float = 1.0            # |eq 14 mu| no dry facing reaches
-    stall_ticks: int = 40                 # 20 ms encoder frozen while motion is demanded
-    stall_position_error_m: float = 0.0003
-    slow_position_error_m: float = 0.0015
-    dropout_speed_rad_s: float = 10.0
-    dropout_standstill_ticks: int = 60    # 30 ms at exactly 0 rad/s with PS torque requested
-    late_ticks: int = 1                   # sensor data older than the usual by more than 1 tick
-    mu_deviation: float = 0.12
-    warning_hold_s: float = 0.1
-
-
 class FaultMonitor:
     def __init__(self, s: ShiftStrategy, tick_s: float, limits: PlausibilityLimits | None = None):
-        self.lim = limits or PlausibilityLimits()
+        self.lim = limits or s.plausibility
         self.f_max = s.force_plausible_max_N
         self.enc_min = s.encoder_plausible_min_count
         self.enc_max = s.encoder_plausible_max_count

@@ -5,10 +5,35 @@ errors naming the field. The plant's parameter file is never read by the firmwar
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from brdct_common.paramfile import Section, load_toml
+
+
+@dataclass(frozen=True)
+class PlausibilityLimits:
+    """Thresholds of the fault monitor's plausibility checks (docs/faults.md), from the
+    [plausibility] section of params/firmware_strategy.toml; the values there were measured on
+    the nominal bench runs."""
+    stuck_ticks: int   # 20 ms bit-identical force reading
+    noise_dF_N: float   # EWMA of |dF| per tick [N] (nominal max ~29 N)
+    noise_ewma_alpha: float
+    zero_torque_Nm: float   # |eq 15 torque| below the touch point (nominal < 0.8 Nm)
+    zero_torque_ticks: int   # persistent 10 ms (drift and pulse loss are slow faults)
+    spring_warning_Nm: float   # |residual| above this (below zero_torque_Nm): warning
+    zero_torque_q_fraction: float   # "below the touch point": q < q_touch ...
+    zero_torque_q_min_fraction: float   # ... (the sensor sees the spring on the end stop too)
+    mu_impossible: float   # |eq 14 mu| no dry facing reaches
+    stall_ticks: int   # 20 ms encoder frozen while motion is demanded
+    stall_position_error_m: float
+    slow_position_error_m: float
+    dropout_speed_rad_s: float
+    dropout_standstill_ticks: int   # 30 ms at exactly 0 rad/s with PS torque requested
+    late_ticks: int   # sensor data older than the usual by more than 1 tick
+    mu_deviation: float
+    warning_hold_s: float
+
 
 
 @dataclass(frozen=True)
@@ -43,6 +68,7 @@ class ShiftStrategy:
     encoder_plausible_max_count: int
     speed_plausible_max_rad_s: float
     fault_debounce_s: float
+    plausibility: PlausibilityLimits
 
     @property
     def J_out(self) -> float:
@@ -85,4 +111,14 @@ def load_strategy(path: str | Path) -> ShiftStrategy:
               speed_plausible_max_rad_s=f.positive("speed_plausible_max_rad_s"),
               fault_debounce_s=f.positive("fault_debounce_s", maximum=1.0))
     f.finish()
-    return ShiftStrategy(**dt, **sh, **ex, **fd)
+    pl = Section(data, src, "plausibility")
+    values = {}
+    for fld in fields(PlausibilityLimits):
+        if fld.type in ("int", int):
+            values[fld.name] = pl.integer(fld.name, minimum=1)
+        elif fld.name.endswith("_fraction"):
+            values[fld.name] = pl.number(fld.name, minimum=-5.0, maximum=5.0)
+        else:
+            values[fld.name] = pl.positive(fld.name)
+    pl.finish()
+    return ShiftStrategy(**dt, **sh, **ex, **fd, plausibility=PlausibilityLimits(**values))
