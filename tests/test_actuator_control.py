@@ -6,9 +6,9 @@ from __future__ import annotations
 import dataclasses
 import gc
 import statistics
-import sys
 
 import pytest
+from _alloc import assert_allocation_free
 
 from _reference_pack import RC, ReferenceBench
 from firmware_py.actuator_control import ActuatorMode, ClutchActuatorController, DriverMode
@@ -256,23 +256,6 @@ def test_constructor_rejects_impossible_configuration():
         ClutchActuatorController(CAL, 3)
 
 
-def _assert_allocation_free(fn, n_warm=1000, n=10_000):
-    collections = []
-    cb = lambda phase, info: collections.append(phase)  # noqa: E731
-    for k in range(n_warm):
-        fn(k)
-    gc.callbacks.append(cb)
-    try:
-        before = sys.getallocatedblocks()
-        for k in range(n):
-            fn(k)
-        after = sys.getallocatedblocks()
-    finally:
-        gc.callbacks.remove(cb)
-    assert after - before <= 2, f"allocated blocks grew by {after - before}"
-    assert not collections, "a gc collection ran during the loop"
-
-
 @pytest.mark.parametrize("variant, inverse_model", [("brdct", "mu_free"), ("brdct", "position_mu"),
                                                     ("conventional", "eq34")])
 def test_step_is_allocation_free(variant, inverse_model):
@@ -305,7 +288,7 @@ def test_step_is_allocation_free(variant, inverse_model):
         else:
             ctl.set_open()
         out[0] = ctl.step(counts[j], forces[j], DT)
-    _assert_allocation_free(tick)
+    assert_allocation_free(tick)
     assert abs(out[0]) <= cal.actuator.current_limit_A
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import gc
 import math
-import sys
 
 import pytest
+from _alloc import assert_allocation_free
 
 from _reference_pack import LEAD, RBT, RC, ReferencePack
 from firmware_py.calibration import default_calibration_path, load_calibration
@@ -218,23 +218,6 @@ def test_inverse_cushion_map_round_trip():
     assert MAPS.compression_from_normal_force(-5.0) == 0.0
 
 
-def _assert_allocation_free(fn, n_warm=1000, n=10_000):
-    collections = []
-    cb = lambda phase, info: collections.append(phase)  # noqa: E731
-    for k in range(n_warm):
-        fn(k)
-    gc.callbacks.append(cb)
-    try:
-        before = sys.getallocatedblocks()
-        for k in range(n):
-            fn(k)
-        after = sys.getallocatedblocks()
-    finally:
-        gc.callbacks.remove(cb)
-    assert after - before <= 2, f"allocated blocks grew by {after - before}"
-    assert not collections, "a gc collection ran during the loop"
-
-
 @pytest.mark.parametrize("cal", [CAL, CAL_CONV], ids=["brdct", "conventional"])
 def test_update_is_allocation_free(cal):
     """ClutchTorqueObserver.update over 10,000 ticks creates no lasting blocks and triggers no gc."""
@@ -244,5 +227,5 @@ def test_update_is_allocation_free(cal):
 
     def tick(k):
         obs.update(counts[k & 63], forces[k & 63])
-    _assert_allocation_free(tick)
+    assert_allocation_free(tick)
     assert obs.updates == 11_000
