@@ -23,7 +23,9 @@ from brdct_common.unix_bus import UnixSocketBus, channel_directory
 WORKER = r"""
 import json, sys, time, can
 role, n_frames, peer_role = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-bus = can.Bus(interface="brdct_unix", channel="xchg")
+# a generous send timeout: this test is about completeness and order between processes; on a
+# loaded machine a peer may not read for longer than the default 20 ms (timeouts are tested below)
+bus = can.Bus(interface="brdct_unix", channel="xchg", send_timeout=2.0)
 print("READY", flush=True)
 sys.stdin.readline()
 seqs, kinds, own_seen, bad_flags = [], [], 0, 0
