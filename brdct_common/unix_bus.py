@@ -191,6 +191,9 @@ class UnixSocketBus(can.BusABC):
             return
         sec = int(seconds)
         usec = int(round((seconds - sec) * 1e6))
+        if usec >= 1_000_000:   # 1.9999996 s rounds to 1 s + 1e6 us, which the kernel rejects (EDOM)
+            sec += 1
+            usec -= 1_000_000
         if sec == 0 and usec == 0:
             usec = 1  # 0 would mean "block forever"
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, struct.pack("@ll", sec, usec))

@@ -86,7 +86,7 @@ def test_two_processes_exchange_fd_and_classic_frames_with_third_listener(socket
     env = dict(os.environ, BRDCT_CAN_SOCKET_DIR=socket_dir)
     procs = [
         subprocess.Popen([sys.executable, "-c", WORKER, str(role), str(n), str(1 - role)], stdin=subprocess.PIPE,
-                         stdout=subprocess.PIPE, text=True, env=env)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         for role in (0, 1)
     ]
     try:
@@ -101,7 +101,13 @@ def test_two_processes_exchange_fd_and_classic_frames_with_third_listener(socket
             msg = listener.recv(0.05)
             if msg is not None:
                 seen[msg.arbitration_id & 0x0F].append(int.from_bytes(msg.data[0:4], "little"))
-        results = [json.loads(p.stdout.readline()) for p in procs]
+        lines = [p.stdout.readline() for p in procs]
+        if not all(line.strip() for line in lines):
+            for p in procs:
+                p.kill()
+            errors = [p.stderr.read()[-2000:] for p in procs]
+            pytest.fail(f"a worker produced no result: {errors}")
+        results = [json.loads(line) for line in lines]
         for p in procs:
             p.wait(timeout=10)
     finally:
@@ -270,3 +276,14 @@ def test_preserve_timestamps_carries_sender_time(socket_dir):
     finally:
         a.shutdown()
         b.shutdown()
+
+
+def test_send_timeout_just_below_a_whole_second_is_accepted(socket_dir):
+    """SO_SNDTIMEO takes (s, us) with us < 1e6: a remaining time like 1.9999996 s must not round to
+    1 s + 1,000,000 us (EDOM from the kernel)."""
+    bus = UnixSocketBus("round")
+    try:
+        bus._set_sndtimeo(1.9999996)
+        bus._set_sndtimeo(0.9999999)
+    finally:
+        bus.shutdown()
