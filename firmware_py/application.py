@@ -120,7 +120,6 @@ class TcuApplication:
         self.act1 = ClutchActuatorController(cal, 1, observer=self.obs1)
         self.act2 = ClutchActuatorController(cal, 2, observer=self.obs2)
         self.act2_mu = ClutchActuatorController(cal, 2, inverse_model="position_mu", observer=self.obs2)
-        self.act1_mu = ClutchActuatorController(cal, 1, inverse_model="position_mu", observer=self.obs1)
         self.a1 = self.act1
         self.a2 = self.act2
         self.mu_hold = cal.friction_model.mu_design_min
@@ -129,7 +128,7 @@ class TcuApplication:
         # --- supervision and shift control
         self.faults = FaultMonitor(strategy, tick_s)
         # touch-point adaptation between shifts (sec 4), on the maps shared by observer and loops
-        self.tpa = TouchPointAdaptation(self.obs1, self.obs2, (self.act1, self.act1_mu), (self.act2, self.act2_mu),
+        self.tpa = TouchPointAdaptation(self.obs1, self.obs2, (self.act1,), (self.act2, self.act2_mu),
                                         cal.friction_model.mu_model)
         self.pm = PhaseMachine(limits or PhaseLimits(max_gear=2))
         self.pin = PhaseInputs()
@@ -142,11 +141,9 @@ class TcuApplication:
         self.ticks = 0
         self.sensor_tick = 0
         self.prev_phase = -1
-        self.phase_t0 = 0.0
         self.T1_est = 0.0
         self.T2_est = 0.0
         self.T_off0 = 0.0
-        self.T_on_end = 0.0
         self.T_ps_cmd = 0.0
         self.ps_mode = PS_MODE_TORQUE
         self.ps_speed_cmd = 0.0
@@ -160,13 +157,10 @@ class TcuApplication:
         self.experiment_id = 0
         self.mu_model_error = 0.0
         self.use_dob = False
-        self.oncoming = 0
-        self.offgoing = 0
         self.rt_flags = 0
         self.overruns = 0
         self.lateness_max_s = 0.0
         self.compute_max_s = 0.0
-        self.transitions = 0
         self.f1_used = 0.0
         self.f2_used = 0.0
         self._commanding = False      # actuators under closed-loop control last tick
@@ -247,7 +241,6 @@ class TcuApplication:
             err = self.mu_model_error
             tie = self.experiment_id == EXP_TIEUP and err != 0.0 and -0.9 <= err <= 0.9
             self.a2 = self.act2_mu if tie else self.act2
-            self.a1 = self.act1
             e = err if tie else 0.0
             self.act2_mu.set_mu_model_error(e)
             self.act1.set_mu_model_error(e)
@@ -313,8 +306,6 @@ class TcuApplication:
 
     def _on_phase_entry(self, phase: int) -> None:
         pout = self.pout
-        self.oncoming = pout.oncoming
-        self.offgoing = pout.offgoing
         if phase == _PH_TP:
             off = self.T1_est if pout.offgoing == 1 else self.T2_est
             demand = self.pin.driver_torque_Nm
@@ -430,7 +421,6 @@ class TcuApplication:
         pout = self.pout
         phase = pout.phase
         if phase != self.prev_phase:
-            self.transitions += 1
             self.prev_phase = phase
             self._on_phase_entry(phase)
         self._select_controllers(phase)
