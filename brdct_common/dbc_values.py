@@ -1,13 +1,15 @@
-"""Value tables of the DBC as Python IntEnums: the generator of ``firmware_py/generated/dbc_values.py``.
+"""Value tables of the DBC as Python IntEnums: the generator of ``brdct_common/generated/dbc_values.py``.
 
 The DBC's VAL_ tables (phase, driver request, scenario command, experiment id, tie-up protocol,
-PS mode, actuator driver mode, plant mode) are the one source of those numbers. The firmware
-imports the checked-in generated module (readable, greppable, no DBC parse in the import path);
+PS mode, actuator driver mode, plant mode) are the one source of those numbers. The firmware,
+the plant and the tools (EOL tester) import the one checked-in generated module (readable,
+greppable, no DBC parse in the import path; in ``brdct_common`` because ``plant_sim`` must not
+import ``firmware_py``);
 ``tests/test_dbc_values.py`` regenerates it from the DBC and fails if the two differ.
 
 Regenerate after changing a VAL_ table::
 
-    .venv/bin/python -m brdct_common.dbc_values > firmware_py/generated/dbc_values.py
+    .venv/bin/python -m brdct_common.dbc_values > brdct_common/generated/dbc_values.py
 """
 from __future__ import annotations
 

@@ -40,7 +40,7 @@ import math
 from enum import IntEnum
 
 from .calibration import FirmwareCalibration, check_clutch_index
-from .generated.dbc_values import ActuatorDriverMode
+from brdct_common.generated.dbc_values import ActuatorDriverMode
 from .disturbance_observer import ForceSensorDisturbanceObserver
 from .pack_model import PackModel
 from .torque_observer import ClutchTorqueObserver, MuTable

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from .actuator_control import ClutchActuatorController
 from .calibration import FirmwareCalibration
-from .generated.dbc_values import ActuatorDriverMode, ExperimentId, PsMode, TieupProtocol
+from brdct_common.generated.dbc_values import ActuatorDriverMode, ExperimentId, PsMode, TieupProtocol
 from .phases import ClutchRole, Phase, PsRole
 from .reference_planner import DriveTorqueReferencePlanner, SlipReferencePlanner
 from .shift_controller import HinfCoefficients, HinfShiftController

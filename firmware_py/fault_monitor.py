@@ -37,7 +37,7 @@ Per-tick code is allocation-free (ints, floats, preallocated lists).
 from __future__ import annotations
 
 
-from .generated.dbc_values import DriverRequest
+from brdct_common.generated.dbc_values import DriverRequest
 from .strategy import PlausibilityLimits, ShiftStrategy
 
 FAULT_NONE = 0

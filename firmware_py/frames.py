@@ -10,7 +10,7 @@ from __future__ import annotations
 from brdct_common.codec import Codebook
 from brdct_common.rx_monitor import RxMonitor
 
-from .generated.dbc_values import PsMode, ScenarioCommand
+from brdct_common.generated.dbc_values import PsMode, ScenarioCommand
 from .tick_state import TickState
 
 PS_MODE_SPEED = int(PsMode.SPEED)

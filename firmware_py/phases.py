@@ -34,7 +34,7 @@ import math
 from dataclasses import dataclass, fields
 from enum import IntEnum
 
-from .generated.dbc_values import DriverRequest, ExperimentId, Phase
+from brdct_common.generated.dbc_values import DriverRequest, ExperimentId, Phase
 from types import MappingProxyType
 
 __all__ = [
@@ -59,7 +59,7 @@ __all__ = [
 
 # Phase (TCU_STATUS.Phase), DriverRequest (BENCH_DRIVER_REQUEST.Request) and ExperimentId
 # (BENCH_SCENARIO_CTRL.ExperimentId) are the DBC's value tables, generated into
-# firmware_py/generated/dbc_values.py. Only LAUNCH_FORWARD and LAUNCH_BACKWARD (sections
+# brdct_common/generated/dbc_values.py. Only LAUNCH_FORWARD and LAUNCH_BACKWARD (sections
 # 3.3.1, 3.3.2) use phase EXPERIMENT; the other experiments are normal driving with driver
 # shift requests.
 

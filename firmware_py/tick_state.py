@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from operator import attrgetter
 
-from .generated.dbc_values import PsMode, TieupProtocol
+from brdct_common.generated.dbc_values import PsMode, TieupProtocol
 from .phases import PhaseInputs, PhaseOutputs
 
 # the tie-up protocol in effect, latched while both clutches are open (firmware state, not DBC)

@@ -37,6 +37,8 @@ from __future__ import annotations
 import math
 import random
 
+from brdct_common.generated.dbc_values import ActuatorDriverMode, PsMode
+
 from .clutch_pack import make_pack
 from .friction import FacingFriction
 from .params import BenchParams
@@ -45,14 +47,11 @@ from .thermal import ClutchThermal
 TWO_PI = 2.0 * math.pi
 G_ACC = 9.81
 
-# Actuator command modes (DBC TCU_ACTUATOR_CMD.Cx_Mode)
-ACT_RETRACT = 0
-ACT_CURRENT = 1
-ACT_HOLD = 2
-# Power source modes (DBC TCU_ACTUATOR_CMD.PS_Mode)
-PS_OFF = 0
-PS_TORQUE = 1
-PS_SPEED = 2
+# Actuator command modes (DBC TCU_ACTUATOR_CMD.Cx_Mode) and power source modes (PS_Mode), as
+# plain ints (cheap compares in the tick) from the generated value tables
+ACT_RETRACT, ACT_CURRENT, ACT_HOLD = (int(ActuatorDriverMode.RETRACT), int(ActuatorDriverMode.CURRENT),
+                                      int(ActuatorDriverMode.HOLD))
+PS_OFF, PS_TORQUE, PS_SPEED = int(PsMode.OFF), int(PsMode.TORQUE), int(PsMode.SPEED)
 
 FLAG_SELF_LOCK_C1 = 1
 FLAG_SELF_LOCK_C2 = 2

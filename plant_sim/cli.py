@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     def progress(t, sc):
         if not args.quiet:
             fw = proc.fw
-            ph = PHASE_NAMES[fw.phase] if fw.valid and fw.phase < 10 else "-"
+            ph = PHASE_NAMES[fw.phase] if fw.valid and fw.phase < len(PHASE_NAMES) else "-"
             print(f"PROGRESS t={t:.2f}s phase={ph} gear={fw.gear} w_c1={proc.bench.i1 * proc.bench.w_d:.1f}rad/s",
                   file=sys.stderr, flush=True)
 

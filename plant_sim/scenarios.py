@@ -10,21 +10,30 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from brdct_common.generated.dbc_values import DriverRequest, ExperimentId, Phase, ScenarioCommand, TieupProtocol
+
 RPM = 2.0 * math.pi / 60.0
 
-# DBC value tables (BENCH_DRIVER_REQUEST.Request, BENCH_SCENARIO_CTRL.ExperimentId/Command,
-# TCU_STATUS.Phase)
-REQ_NONE, REQ_LAUNCH, REQ_DRIVE, REQ_UPSHIFT, REQ_DOWNSHIFT, REQ_NEUTRAL, REQ_RESET_FAULT = range(7)
+# DBC value tables (BENCH_DRIVER_REQUEST.Request, BENCH_SCENARIO_CTRL.ExperimentId/Command/
+# TieupProtocol, TCU_STATUS.Phase), as plain ints from the one generated module the firmware
+# and the EOL tester also use (brdct_common/generated/dbc_values.py, checked against the DBC).
+REQ_NONE, REQ_LAUNCH, REQ_DRIVE, REQ_UPSHIFT, REQ_DOWNSHIFT, REQ_NEUTRAL, REQ_RESET_FAULT = (
+    int(DriverRequest.NONE), int(DriverRequest.LAUNCH), int(DriverRequest.DRIVE), int(DriverRequest.UPSHIFT),
+    int(DriverRequest.DOWNSHIFT), int(DriverRequest.NEUTRAL), int(DriverRequest.RESET_FAULT))
 EXP_NONE, EXP_LAUNCH_FORWARD, EXP_LAUNCH_BACKWARD, EXP_UPSHIFT_VALIDATION, EXP_TIEUP, EXP_DEMO, \
-    EXP_FAULT_CAMPAIGN = range(7)
-CMD_IDLE, CMD_START, CMD_STOP = range(3)
+    EXP_FAULT_CAMPAIGN = (int(ExperimentId.NONE), int(ExperimentId.LAUNCH_FORWARD),
+                          int(ExperimentId.LAUNCH_BACKWARD), int(ExperimentId.UPSHIFT_VALIDATION),
+                          int(ExperimentId.TIEUP), int(ExperimentId.DEMO), int(ExperimentId.FAULT_CAMPAIGN))
+CMD_IDLE, CMD_START, CMD_STOP = int(ScenarioCommand.IDLE), int(ScenarioCommand.START), int(ScenarioCommand.STOP)
 # BENCH_SCENARIO_CTRL.TieupProtocol: index = DBC value. "paper" (sec 3.4) is the default;
 # "legacy" (mu error also in the conventional off-going eq 34, ramp-down) only on request.
-TIEUP_PROTOCOLS = ("paper", "legacy")
+TIEUP_PROTOCOLS = tuple(TieupProtocol(v).name.lower() for v in range(len(TieupProtocol)))
 PH_NEUTRAL, PH_LAUNCH, PH_ENGAGED, PH_PRESELECT, PH_TORQUE, PH_INERTIA, PH_LOCKUP, PH_FAULT, \
-    PH_EXPERIMENT, PH_INIT = range(10)
-PHASE_NAMES = ("NEUTRAL", "LAUNCH", "ENGAGED", "PRESELECT", "TORQUE_PHASE", "INERTIA_PHASE",
-               "LOCKUP", "FAULT_SAFE", "EXPERIMENT", "INIT")
+    PH_EXPERIMENT, PH_INIT = (int(Phase.NEUTRAL), int(Phase.LAUNCH), int(Phase.ENGAGED), int(Phase.PRESELECT),
+                              int(Phase.TORQUE_PHASE), int(Phase.INERTIA_PHASE), int(Phase.LOCKUP),
+                              int(Phase.FAULT_SAFE), int(Phase.EXPERIMENT), int(Phase.INIT))
+#: phase name by DBC value (Phase(v) raises at import if the table ever stops being 0..n-1)
+PHASE_NAMES = tuple(Phase(v).name for v in range(len(Phase)))
 
 
 @dataclass
@@ -41,7 +50,7 @@ class Requests:
     ramp_rate_n_per_s: float = 0.0
     ps_speed_setpoint: float = 0.0
     ps_torque_setpoint: float = 0.0
-    tieup_protocol: int = 0             # BENCH_SCENARIO_CTRL.TieupProtocol (0 PAPER, 1 LEGACY)
+    tieup_protocol: int = int(TieupProtocol.PAPER)   # BENCH_SCENARIO_CTRL.TieupProtocol
 
 
 @dataclass
@@ -83,7 +92,7 @@ class Scenario:
     def _track(self, t: float, fw: FirmwareView) -> None:
         if fw.valid and (not self.phases_seen or self.phases_seen[-1] != fw.phase):
             self.phases_seen.append(fw.phase)
-            self.events.append((round(t, 4), "phase", PHASE_NAMES[fw.phase] if fw.phase < 10 else fw.phase))
+            self.events.append((round(t, 4), "phase", PHASE_NAMES[fw.phase] if fw.phase < len(PHASE_NAMES) else fw.phase))
 
     def finish(self, t: float, success: bool, reason: str) -> None:
         if not self.finished:
@@ -102,7 +111,7 @@ class Scenario:
 
     def summary(self) -> dict:
         return {"scenario": self.name, "success": self.success, "reason": self.reason,
-                "phases": [PHASE_NAMES[p] for p in self.phases_seen if p < 10],
+                "phases": [PHASE_NAMES[p] for p in self.phases_seen if p < len(PHASE_NAMES)],
                 "shift_start_s": self.t_shift_start, "shift_end_s": self.t_shift_end,
                 "events": self.events}
 

@@ -8,14 +8,14 @@ import pytest
 
 from brdct_common.dbc import load_database
 from brdct_common.dbc_values import VALUE_TABLES, render, value_table
-from firmware_py.generated import dbc_values
+from brdct_common.generated import dbc_values
 
 GENERATED = Path(dbc_values.__file__)
 
 
 def test_generated_module_matches_the_dbc():
     """Regenerate from the DBC: byte-identical to the checked-in file (else: run
-    `python -m brdct_common.dbc_values > firmware_py/generated/dbc_values.py`)."""
+    `python -m brdct_common.dbc_values > brdct_common/generated/dbc_values.py`)."""
     assert GENERATED.read_text() == render()
 
 
@@ -49,3 +49,47 @@ def test_missing_value_table_is_named():
     db = load_database()
     with pytest.raises(ValueError, match="TCU_STATUS.Gear has no value table"):
         value_table(db, "TCU_STATUS", "Gear")
+
+
+def test_plant_and_analysis_constants_come_from_the_value_tables():
+    """The plant (which must not import firmware_py) and the analysis use the same generated
+    enums: every value-table constant they name is the DBC's number for that label."""
+    from plant_sim import bench, scenarios
+    from tools.analysis import experiments
+    db = load_database()
+
+    def table(msg, sig):
+        return {v: k for k, v in value_table(db, msg, sig).items()}
+
+    req = table("BENCH_DRIVER_REQUEST", "Request")
+    for label in req:
+        assert getattr(scenarios, "REQ_" + label) == req[label]
+    exp = table("BENCH_SCENARIO_CTRL", "ExperimentId")
+    for label in exp:
+        assert getattr(scenarios, "EXP_" + label) == exp[label]
+    cmd = table("BENCH_SCENARIO_CTRL", "Command")
+    for label in cmd:
+        assert getattr(scenarios, "CMD_" + label) == cmd[label]
+    tp = table("BENCH_SCENARIO_CTRL", "TieupProtocol")
+    assert {name: i for i, name in enumerate(scenarios.TIEUP_PROTOCOLS)} == {k.lower(): v for k, v in tp.items()}
+    ph = value_table(db, "TCU_STATUS", "Phase")
+    assert dict(enumerate(scenarios.PHASE_NAMES)) == ph
+    short = {"TORQUE_PHASE": "TORQUE", "INERTIA_PHASE": "INERTIA", "FAULT_SAFE": "FAULT"}
+    for raw, label in ph.items():
+        name = "PH_" + short.get(label, label)
+        assert getattr(scenarios, name) == raw and getattr(experiments, name) == raw
+    act = table("TCU_ACTUATOR_CMD", "C1_Mode")
+    assert (bench.ACT_RETRACT, bench.ACT_CURRENT, bench.ACT_HOLD) == (act["RETRACT"], act["CURRENT"], act["HOLD"])
+    ps = table("TCU_ACTUATOR_CMD", "PS_Mode")
+    assert (bench.PS_OFF, bench.PS_TORQUE, bench.PS_SPEED) == (ps["OFF"], ps["TORQUE"], ps["SPEED"])
+    # plain ints in the tick, not enum members (cheap compares, same CSV text)
+    assert type(bench.ACT_CURRENT) is int and type(scenarios.PH_ENGAGED) is int
+
+
+def test_plant_sources_type_no_value_table_ints():
+    """No `NAME = range(n)` or `ACT_/PS_/PH_/REQ_/EXP_/CMD_ = <int>` left in plant_sim."""
+    import re
+    root = Path(__file__).resolve().parents[1] / "plant_sim"
+    bad = re.compile(r"^\s*((ACT|PS|PH|REQ|EXP|CMD)_[A-Z_]+(,\s*\\?\s*\w+)*\s*=\s*(range\(|\d))", re.M)
+    for f in sorted(root.glob("*.py")):
+        assert not bad.search(f.read_text()), f"{f.name}: hand-typed value-table int"

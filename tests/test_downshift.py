@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from plant_sim.scenarios import PH_ENGAGED, PH_FAULT, REQ_DOWNSHIFT, UpshiftScenario
+from plant_sim.scenarios import CMD_START, PH_ENGAGED, PH_FAULT, REQ_DOWNSHIFT, UpshiftScenario
 from tools.run.inprocess import InProcessBench
 
 
@@ -28,7 +28,7 @@ class UpThenDown(UpshiftScenario):
             self.t_up_done = t
             r.request = REQ_DOWNSHIFT
             r.target_gear = 1
-            r.command = 1
+            r.command = CMD_START
 
 
 @pytest.mark.parametrize("variant", ["brdct", "conventional"])

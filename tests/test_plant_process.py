@@ -16,7 +16,7 @@ import pytest
 from brdct_common.can_node import CanNode
 from brdct_common.paramfile import ParamError
 from brdct_common.transport import open_bus
-from plant_sim.bench import FLAG_RETRACTED, Bench
+from plant_sim.bench import FLAG_RETRACTED, PS_OFF, Bench
 from plant_sim.params import VARIANT_FILES, load_bench_params, load_variant
 from plant_sim.process import PlantConfig, PlantProcess
 from plant_sim.scenarios import make_scenario
@@ -170,7 +170,7 @@ def test_missing_commands_hold_then_retract():
         for _ in range(600):
             rig.step([])
         assert b.act1.x < 0.001                              # clutch open
-        assert b.ps_mode == 0 and abs(b.T_ps) < 0.01
+        assert b.ps_mode == PS_OFF and abs(b.T_ps) < 0.01
         # commands come back: the plant follows them again
         for _ in range(5):
             rig.step([_cmd(rig, i1=8.0)])

@@ -11,6 +11,7 @@ import sys
 
 import pytest
 
+from brdct_common.generated.dbc_values import TieupProtocol
 from firmware_py.tick_state import TIEUP_LEGACY, TIEUP_PAPER
 from firmware_py.offgoing_torque_estimator import OffgoingTorqueEstimator
 from firmware_py.phases import ClutchRole, Phase
@@ -162,7 +163,7 @@ def test_legacy_protocol_still_selectable(tmp_path):
 
 
 def test_default_scenario_is_paper_protocol_and_bad_values_refused():
-    assert make_scenario("tieup").requests.tieup_protocol == 0       # filled on start
+    assert make_scenario("tieup").requests.tieup_protocol == TieupProtocol.PAPER   # filled on start
     sc = make_scenario("tieup")
     assert sc.tieup_protocol == "paper"
     with pytest.raises(ValueError, match="tieup_protocol 'nope' unknown"):

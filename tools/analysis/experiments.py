@@ -22,14 +22,17 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
+from brdct_common.generated.dbc_values import Phase
 from brdct_common.recording import read_signals
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 REPORTED_TOML = REPO_ROOT.parent / "shared" / "paper" / "reported.toml"
 
-# DBC TCU_STATUS.Phase value table (dbc/brdct_bench.dbc)
+# DBC TCU_STATUS.Phase value table, from the generated module (brdct_common/generated/dbc_values.py)
 PH_NEUTRAL, PH_LAUNCH, PH_ENGAGED, PH_PRESELECT, PH_TORQUE, PH_INERTIA, PH_LOCKUP, PH_FAULT, \
-    PH_EXPERIMENT, PH_INIT = range(10)
+    PH_EXPERIMENT, PH_INIT = (int(Phase.NEUTRAL), int(Phase.LAUNCH), int(Phase.ENGAGED), int(Phase.PRESELECT),
+                              int(Phase.TORQUE_PHASE), int(Phase.INERTIA_PHASE), int(Phase.LOCKUP),
+                              int(Phase.FAULT_SAFE), int(Phase.EXPERIMENT), int(Phase.INIT))
 
 # Analysis settings (explicit, documented in docs/experiments.md)
 COMPRESSION_FRACTION = 0.05      # compression start: N above 5 % of the run's peak N ...

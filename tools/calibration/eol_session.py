@@ -23,7 +23,7 @@ from pathlib import Path
 from brdct_common.can_node import CanNode, LockstepTimeout
 from brdct_common.provenance import file_record
 from brdct_common.transport import open_bus
-from firmware_py.generated.dbc_values import ActuatorDriverMode, Phase, PsMode
+from brdct_common.generated.dbc_values import ActuatorDriverMode, Phase, PsMode
 
 # DBC value tables (TCU_ACTUATOR_CMD.Cx_Mode / PS_Mode, TCU_STATUS.Phase), generated from the DBC
 ACT_RETRACT, ACT_CURRENT, ACT_HOLD = (int(ActuatorDriverMode.RETRACT), int(ActuatorDriverMode.CURRENT),

@@ -1,0 +1,1 @@
+"""Modules generated from the DBC (checked in; tests regenerate and compare)."""
