@@ -29,6 +29,11 @@ C x0 = w_now (precomputed at load time with numpy), where w_now is the channel o
 reproduces the commands applied before entry. The first output equals those commands and
 the state is stationary.
 
+K_inf_neg runs in the real modal basis the synthesis tool exports (structure.K_inf_neg_modal:
+1x1 and 2x2 real Jordan blocks, x_k = T z; same transfer function, ~4 multiply-adds per state
+instead of a dense 16 x 16 update; tests/test_hinf_modal.py checks the frequency response and a
+time run against the dense form). ``realisation="dense"`` keeps the dense form for comparison.
+
 The per-tick path (:meth:`step`) uses preallocated Python lists and floats only. This module
 imports neither tools/ nor plant_sim/; numpy is used only while loading.
 """
@@ -61,6 +66,23 @@ class StateSpaceBlock:
 
 
 @dataclass(frozen=True)
+class ModalBlock:
+    """Real modal form of a 2-in 2-out block: x = T z, z+ = M z + B e, q = C z + D e with
+    M = blockdiag(blocks); a block (l,) is 1x1 lambda, (a, b) is 2x2 [[a, b], [-b, a]]."""
+
+    blocks: tuple
+    B: tuple
+    C: tuple
+    D: tuple
+    T: tuple
+    eigenvector_condition: float
+
+    @property
+    def n(self) -> int:
+        return len(self.T)
+
+
+@dataclass(frozen=True)
 class HinfCoefficients:
     """Validated discrete controller; units in the module docstring.
 
@@ -82,6 +104,7 @@ class HinfCoefficients:
     gamma: float
     gamma_min: float
     source: str
+    K_inf_neg_modal: ModalBlock | None = None
 
     @property
     def n_states(self) -> int:
@@ -143,6 +166,26 @@ def _block(doc: dict, label: str, nin: int, nout: int, source: str) -> StateSpac
     )
 
 
+def _modal(doc: dict, n: int, source: str, label: str) -> ModalBlock:
+    """Validate a real modal block of order n (structure of the blocks, sizes, finiteness)."""
+    blocks = doc.get("blocks")
+    if not isinstance(blocks, list) or not blocks:
+        raise ValueError(f"{source}: field '{label}blocks' must be a non-empty list of [lambda] or [a, b]")
+    out = []
+    for i, blk in enumerate(blocks):
+        if (not isinstance(blk, list) or len(blk) not in (1, 2)
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in blk)
+                or (len(blk) == 2 and blk[1] <= 0.0)):
+            raise ValueError(f"{source}: field '{label}blocks[{i}]' must be [lambda] or [a, b] with b > 0, got {blk!r}")
+        out.append(tuple(float(v) for v in blk))
+    if sum(len(b) for b in out) != n:
+        raise ValueError(f"{source}: field '{label}blocks' has order {sum(len(b) for b in out)}, the block has {n}")
+    cond = _number(doc, "eigenvector_condition", source, label)
+    return ModalBlock(blocks=tuple(out), B=_matrix(doc, "B", n, 2, source, label),
+                      C=_matrix(doc, "C", 2, n, source, label), D=_matrix(doc, "D", 2, 2, source, label),
+                      T=_matrix(doc, "T", n, n, source, label), eigenvector_condition=cond)
+
+
 def _sub(doc: dict, name: str, source: str, label: str = "") -> dict:
     v = doc.get(name)
     if not isinstance(v, dict):
@@ -162,6 +205,8 @@ def coefficients_from_document(doc: dict, source: str = "<document>") -> HinfCoe
     K = _block(doc, "", 2, 2, source)
     st = _sub(doc, "structure", source)
     K_inf = _block(_sub(st, "K_inf_neg", source, "structure."), "structure.K_inf_neg.", 2, 2, source)
+    K_modal = _modal(_sub(st, "K_inf_neg_modal", source, "structure."), K_inf.n, source,
+                     "structure.K_inf_neg_modal.")
     ws_doc = _sub(st, "W_slip", source, "structure.")
     wt_doc = _sub(st, "W_Td", source, "structure.")
     W_slip = _block(ws_doc, "structure.W_slip.", 1, 1, source)
@@ -182,7 +227,7 @@ def coefficients_from_document(doc: dict, source: str = "<document>") -> HinfCoe
         l_slip=tuple(r[0] for r in l_slip), l_Td=tuple(r[0] for r in l_Td), d12=d12,
         T_ps_limits_Nm=_limits(doc, "T_ps", source),
         T_c2_limits_Nm=_limits(doc, "T_c2", source),
-        gamma=gamma, gamma_min=gamma_min, source=source,
+        gamma=gamma, gamma_min=gamma_min, source=source, K_inf_neg_modal=K_modal,
     )
 
 
@@ -279,9 +324,16 @@ class HinfShiftController:
     same linear controller followed by a plain clamp (comparison baseline only).
     """
 
-    def __init__(self, coeffs: HinfCoefficients, anti_windup: bool = True):
+    def __init__(self, coeffs: HinfCoefficients, anti_windup: bool = True, realisation: str = "modal"):
+        if realisation not in ("modal", "dense"):
+            raise ValueError(f"HinfShiftController: realisation must be 'modal' or 'dense', got {realisation!r}")
+        if realisation == "modal" and coeffs.K_inf_neg_modal is None:
+            raise ValueError(f"{coeffs.source}: no structure.K_inf_neg_modal for the modal realisation")
         self.coeffs = coeffs
         self.anti_windup = anti_windup
+        self.realisation = realisation
+        self._modal = realisation == "modal"
+        self._init_modal(coeffs.K_inf_neg_modal)
         k = coeffs.K_inf_neg
         self._nk = k.n
         self._Ak = [list(r) for r in k.A]
@@ -293,6 +345,8 @@ class HinfShiftController:
         self._Dk10, self._Dk11 = k.D[1]
         self._xk = [0.0] * k.n
         self._xkn = [0.0] * k.n
+        self._dq0 = 0.0
+        self._dq1 = 0.0
         self._ws = _Siso(coeffs.W_slip, coeffs.l_slip, anti_windup)
         self._wt = _Siso(coeffs.W_Td, coeffs.l_Td, anti_windup)
         self._d12 = coeffs.d12
@@ -301,6 +355,68 @@ class HinfShiftController:
         self.T_ps_cmd = 0.0
         self.T_c2_cmd = 0.0
         self.saturated = False
+
+    def _init_modal(self, m: ModalBlock | None) -> None:
+        """Per-mode coefficient lists of the modal K_inf_neg (real modes, then complex pairs)."""
+        self._rl, self._rb0, self._rb1, self._rc0, self._rc1, self._rz = [], [], [], [], [], []
+        self._ca, self._cb = [], []
+        self._cb0r, self._cb1r, self._cb0i, self._cb1i = [], [], [], []
+        self._cc0r, self._cc1r, self._cc0i, self._cc1i = [], [], [], []
+        self._czr, self._czi = [], []
+        self._zi_real, self._zi_pair = [], []     # index into z (for the x = T z diagnostics)
+        self._mD = (0.0, 0.0, 0.0, 0.0)
+        self._T = ()
+        if m is None:
+            return
+        k = 0
+        for blk in m.blocks:
+            if len(blk) == 1:
+                self._rl.append(blk[0])
+                self._rb0.append(m.B[k][0])
+                self._rb1.append(m.B[k][1])
+                self._rc0.append(m.C[0][k])
+                self._rc1.append(m.C[1][k])
+                self._rz.append(0.0)
+                self._zi_real.append(k)
+                k += 1
+            else:
+                self._ca.append(blk[0])
+                self._cb.append(blk[1])
+                self._cb0r.append(m.B[k][0])
+                self._cb1r.append(m.B[k][1])
+                self._cb0i.append(m.B[k + 1][0])
+                self._cb1i.append(m.B[k + 1][1])
+                self._cc0r.append(m.C[0][k])
+                self._cc1r.append(m.C[1][k])
+                self._cc0i.append(m.C[0][k + 1])
+                self._cc1i.append(m.C[1][k + 1])
+                self._czr.append(0.0)
+                self._czi.append(0.0)
+                self._zi_pair.append(k)
+                k += 2
+        self._nr = len(self._rl)
+        self._nc = len(self._ca)
+        self._mD = (m.D[0][0], m.D[0][1], m.D[1][0], m.D[1][1])
+        self._T = m.T
+
+    def _zero_modal(self) -> None:
+        for i in range(len(self._rz)):
+            self._rz[i] = 0.0
+        for i in range(len(self._czr)):
+            self._czr[i] = 0.0
+            self._czi[i] = 0.0
+
+    def k_inf_state(self) -> list:
+        """State x of K_inf_neg in the synthesis basis (modal: x = T z); diagnostics only."""
+        if not self._modal:
+            return list(self._xk)
+        z = [0.0] * len(self._T)
+        for i, k in enumerate(self._zi_real):
+            z[k] = self._rz[i]
+        for i, k in enumerate(self._zi_pair):
+            z[k] = self._czr[i]
+            z[k + 1] = self._czi[i]
+        return [sum(row[j] * z[j] for j in range(len(z))) for row in self._T]
 
     @property
     def n_states(self) -> int:
@@ -326,6 +442,7 @@ class HinfShiftController:
         xk = self._xk
         for i in range(self._nk):
             xk[i] = 0.0
+        self._zero_modal()
         self._ws.zero()
         self._wt.zero()
         self.T_ps_cmd = 0.0
@@ -344,6 +461,7 @@ class HinfShiftController:
         xk = self._xk
         for i in range(self._nk):
             xk[i] = 0.0
+        self._zero_modal()
         w_td = T_c2_now - T_c2_ff
         w_slip = T_ps_now - T_ps_ff - self._d12 * w_td
         self._ws.set_output(w_slip)
@@ -361,6 +479,52 @@ class HinfShiftController:
         e0 = slip_ref - slip
         e1 = T_d_ref - T_d
         # stable H-inf part: output, then state update (it never sees the limits)
+        if self._modal:
+            # modal K_inf_neg (tools/design/hinf.py modal_realisation): per real mode
+            # z+ = l z + b e, per complex pair [zr, zi]+ = [[a, b], [-b, a]] [zr, zi] + B e
+            D00, D01, D10, D11 = self._mD
+            q0 = D00 * e0 + D01 * e1
+            q1 = D10 * e0 + D11 * e1
+            rz = self._rz
+            rl = self._rl
+            rb0 = self._rb0
+            rb1 = self._rb1
+            rc0 = self._rc0
+            rc1 = self._rc1
+            for i in range(self._nr):
+                z = rz[i]
+                q0 += rc0[i] * z
+                q1 += rc1[i] * z
+                rz[i] = rl[i] * z + rb0[i] * e0 + rb1[i] * e1
+            czr = self._czr
+            czi = self._czi
+            ca = self._ca
+            cb = self._cb
+            cb0r = self._cb0r
+            cb1r = self._cb1r
+            cb0i = self._cb0i
+            cb1i = self._cb1i
+            cc0r = self._cc0r
+            cc1r = self._cc1r
+            cc0i = self._cc0i
+            cc1i = self._cc1i
+            for i in range(self._nc):
+                zr = czr[i]
+                zi = czi[i]
+                q0 += cc0r[i] * zr + cc0i[i] * zi
+                q1 += cc1r[i] * zr + cc1i[i] * zi
+                a = ca[i]
+                b = cb[i]
+                czr[i] = a * zr + b * zi + cb0r[i] * e0 + cb1r[i] * e1
+                czi[i] = a * zi - b * zr + cb0i[i] * e0 + cb1i[i] * e1
+        else:
+            self._dense_k_inf(e0, e1)
+            q0 = self._dq0
+            q1 = self._dq1
+        self._finish_step(q0, q1, T_ps_ff, T_c2_ff)
+
+    def _dense_k_inf(self, e0: float, e1: float):
+        """Dense K_inf_neg update in the synthesis basis (comparison path); q in _dq0, _dq1."""
         xk = self._xk
         xkn = self._xkn
         Ck0 = self._Ck0
@@ -383,7 +547,11 @@ class HinfShiftController:
             xkn[i] = acc
         for i in range(nk):
             xk[i] = xkn[i]
-        # weights (integrators), decoupler, clamps
+        self._dq0 = q0
+        self._dq1 = q1
+
+    def _finish_step(self, q0: float, q1: float, T_ps_ff: float, T_c2_ff: float) -> None:
+        """Weights (integrators), decoupler, clamps and back-calculation. Allocation-free."""
         ws = self._ws
         wt = self._wt
         w0 = ws.output(q0)
@@ -405,7 +573,7 @@ class HinfShiftController:
     def state_norm(self) -> float:
         """Euclidean norm of the whole controller state (diagnostics, not per tick)."""
         acc = 0.0
-        for v in self._xk:
+        for v in self.k_inf_state():
             acc += v * v
         for v in self._ws.x:
             acc += v * v

@@ -12,6 +12,8 @@ BENCHMARKS = {
     "unix-bus": "tools.benchmarks.bench_unix_bus",   # brdct_unix latency vs python-can virtual
     "dob": "tools.analysis.dob_comparison",        # part-friction disturbance observer vs plain eq 15
     "endurance": "tools.benchmarks.endurance",       # real-time endurance run (firmware + plant over CAN)
+    "realtime": "tools.benchmarks.realtime",         # bare 0.5 ms loop, then the bench in real time, side by side
+    "hinf": "tools.benchmarks.bench_hinf",           # H-inf update: modal vs dense realisation
 }
 
 

@@ -444,6 +444,84 @@ def _ss_block(sys_d: ct.StateSpace) -> dict:
     }
 
 
+#: the runtime refuses a modal basis worse than this (rounding grows with cond(T) * eps)
+MODAL_CONDITION_MAX = 1e6
+
+
+def modal_realisation(sys_d) -> dict:
+    """Real modal (block-diagonal, real Jordan) realisation of a discrete state space with
+    distinct eigenvalues: x = T z, z+ = M z + B_m u, y = C_m z + D u, M = T^-1 A T =
+    blockdiag(lambda_i (1x1), [[a, b], [-b, a]] (2x2) for lambda = a +- jb).
+
+    Why this basis: the runtime then costs ~4 multiply-adds per state instead of n (dense A).
+    The trap is an ill-conditioned eigenvector matrix (near-repeated eigenvalues of a nearly
+    defective A): rounding in z is amplified by cond(T). Each complex eigenvector is rotated
+    (v -> e^{j theta} v) so that its real and imaginary parts are orthogonal, every column
+    (pair) is normalised, and cond(T) is returned (``eigenvector_condition``); above
+    MODAL_CONDITION_MAX this raises instead of exporting a basis that loses digits.
+    """
+    A = np.asarray(sys_d.A, dtype=float)
+    B = np.asarray(sys_d.B, dtype=float)
+    C = np.asarray(sys_d.C, dtype=float)
+    D = np.asarray(sys_d.D, dtype=float)
+    n = A.shape[0]
+    ev, V = np.linalg.eig(A)
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(ev))))
+    # deterministic order: slowest (largest |lambda|) first, then by imaginary part
+    order = sorted(range(n), key=lambda i: (-round(abs(ev[i]), 12), -ev[i].imag))
+    cols, blocks, used = [], [], set()
+    for i in order:
+        if i in used:
+            continue
+        lam = ev[i]
+        if abs(lam.imag) <= tol:
+            used.add(i)
+            v = np.real(V[:, i])
+            cols.append(v / np.linalg.norm(v))
+            blocks.append([float(lam.real)])
+            continue
+        j = min((k for k in range(n) if k not in used and k != i), key=lambda k: abs(ev[k] - np.conj(lam)))
+        if abs(ev[j] - np.conj(lam)) > 1e3 * tol:
+            raise ValueError(f"modal_realisation: eigenvalue {lam} has no conjugate partner")
+        used.update((i, j))
+        v = V[:, i] if lam.imag > 0 else V[:, j]
+        lam = lam if lam.imag > 0 else ev[j]
+        p, q = np.real(v), np.imag(v)
+        theta = 0.5 * np.arctan2(-2.0 * (p @ q), (p @ p) - (q @ q))   # makes Re, Im orthogonal
+        v = v * np.exp(1j * theta)
+        vr, vi = np.real(v), np.imag(v)
+        scale = np.sqrt(0.5 * ((vr @ vr) + (vi @ vi)))
+        cols += [vr / scale, vi / scale]
+        blocks.append([float(lam.real), float(lam.imag)])
+    T = np.column_stack(cols)
+    cond = float(np.linalg.cond(T))
+    if not cond < MODAL_CONDITION_MAX:
+        raise ValueError(f"modal_realisation: eigenvector basis condition {cond:.3g} >= {MODAL_CONDITION_MAX:g}")
+    M = np.linalg.solve(T, A @ T)
+    M_blocks = np.zeros_like(M)
+    k = 0
+    for blk in blocks:
+        if len(blk) == 1:
+            M_blocks[k, k] = blk[0]
+            k += 1
+        else:
+            a, b = blk
+            M_blocks[k:k + 2, k:k + 2] = [[a, b], [-b, a]]
+            k += 2
+    off = float(np.max(np.abs(M - M_blocks)))
+    return {
+        "form": "x = T z; z+ = blockdiag(blocks) z + B u, y = C z + D u; block [l]: 1x1 lambda, "
+                "block [a, b]: 2x2 [[a, b], [-b, a]] (eigenvalues a +- jb)",
+        "eigenvector_condition": cond,
+        "off_block_residual": off,
+        "blocks": blocks,
+        "B": np.linalg.solve(T, B).tolist(),
+        "C": (C @ T).tolist(),
+        "D": D.tolist(),
+        "T": T.tolist(),
+    }
+
+
 def anti_windup_gains(dz: HinfDesign) -> tuple[np.ndarray, np.ndarray]:
     """Back-calculation gains of the slip and drive-torque weight channels."""
     rate = dz.spec.anti_windup_tracking_ratio * 2.0 * np.pi * dz.spec.crossover_hz
@@ -508,6 +586,8 @@ def coefficients_document(dz: HinfDesign, params_path: Path) -> dict:
         **_ss_block(dz.Kd),
         "structure": {
             "K_inf_neg": _ss_block(dz.Kinf_neg_d),
+            # the same block in real modal form: what the runtime executes (cheaper per tick)
+            "K_inf_neg_modal": modal_realisation(dz.Kinf_neg_d),
             "W_slip": {**_ss_block(dz.w_slip_d), "l_aw": l_slip.tolist()},
             "W_Td": {**_ss_block(dz.w_td_d), "l_aw": l_td.tolist()},
             "decoupler_d12": dz.d12,
