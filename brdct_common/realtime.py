@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from typing import Iterable, Optional
 
 __all__ = [
+    "StallLog",
+    "attribute_fault_resets",
     "RealtimeReport",
     "configure_realtime",
     "restore_gc",
@@ -160,3 +162,80 @@ def restore_gc() -> None:
     if hasattr(gc, "unfreeze"):
         gc.unfreeze()
     gc.enable()
+
+
+class StallLog:
+    """Measured stalls of one real-time loop: ticks whose lateness exceeds ``threshold_s``.
+
+    Why: a peer declares a frame timed out when nothing new arrived for the DBC timeout
+    (1.5 ms = 3 cycles); a loop that starts its tick ``threshold_s`` = timeout - period late
+    has been silent that long, so each recorded stall is one that can cause a timeout and
+    thereby a fault reset (:func:`attribute_fault_resets`). ``note`` is called once per tick
+    with the tick's lateness and the monotonic time it started (``time.perf_counter``, the
+    same CLOCK_MONOTONIC in every process on the host, so stalls of two processes can be put
+    on one time axis). Preallocated arrays, no allocation per call; past ``capacity`` stalls
+    only ``count`` grows.
+
+    ``over_s`` is a second threshold that is only counted (``over_count``: the table's
+    "count over 1.5 ms").
+    """
+
+    def __init__(self, threshold_s: float = 0.001, over_s: float = 0.0015, capacity: int = 4096) -> None:
+        if not threshold_s > 0 or not over_s > 0 or capacity < 1:
+            raise ValueError(f"StallLog: need threshold_s > 0, over_s > 0, capacity >= 1, got "
+                             f"{threshold_s!r}, {over_s!r}, {capacity!r}")
+        self.threshold_s = float(threshold_s)
+        self.over_s = float(over_s)
+        self.capacity = int(capacity)
+        self.start_s = [0.0] * self.capacity      # monotonic time the late tick should have started
+        self.length_s = [0.0] * self.capacity     # its lateness
+        self.count = 0
+        self.over_count = 0
+
+    def note(self, now_s: float, lateness_s: float) -> None:
+        """Account one tick started at ``now_s`` (monotonic s), ``lateness_s`` late."""
+        if lateness_s > self.threshold_s:
+            n = self.count
+            if n < self.capacity:
+                self.start_s[n] = now_s - lateness_s
+                self.length_s[n] = lateness_s
+            self.count = n + 1
+            if lateness_s > self.over_s:
+                self.over_count += 1
+
+    def stalls(self) -> list:
+        """[(start monotonic s, length s)] of the recorded stalls (exit only: allocates)."""
+        n = min(self.count, self.capacity)
+        return [(self.start_s[i], self.length_s[i]) for i in range(n)]
+
+    def summary(self) -> dict:
+        """Exit report (JSON-ready)."""
+        return {"threshold_s": self.threshold_s, "over_s": self.over_s, "count": self.count,
+                "over_count": self.over_count, "recorded": min(self.count, self.capacity),
+                "stalls": [[a, b] for a, b in self.stalls()]}
+
+
+def attribute_fault_resets(resets_s, stalls_by_process: dict, window_s: float = 0.5) -> list:
+    """Map each fault reset to the measured stall that caused it (exit/analysis only).
+
+    ``resets_s``: monotonic times [s] at which the firmware entered FAULT_SAFE (the fault the
+    bench host then resets). ``stalls_by_process``: {process: [(start s, length s)]} from
+    :class:`StallLog` (same clock). A reset is attributed to the latest stall of any process
+    that started in ``[t - window_s, t]``: the supervision reacts within its timeout and
+    debounce chain (an input timeout within milliseconds, an actuator or phase check within
+    a few hundred ms), and the latest stall is the one that chain began with (an earlier,
+    longer one was survived, or the reset would have come sooner). None when no stall
+    precedes it: that reset has a cause other than a real-time stall.
+
+    Returns one dict per reset: ``{"t_s", "stall": None | {"process", "start_s", "length_s",
+    "lead_s"}}`` with ``lead_s`` the time from the stall's start to the reset.
+    """
+    out = []
+    for t in resets_s:
+        best = None
+        for proc, stalls in stalls_by_process.items():
+            for start, length in stalls:
+                if t - window_s <= start <= t and (best is None or start > best["start_s"]):
+                    best = {"process": proc, "start_s": start, "length_s": length, "lead_s": t - start}
+        out.append({"t_s": t, "stall": best})
+    return out

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from brdct_common.can_node import CanNode, LockstepTimeout
 from brdct_common.clock import DeadlineMonitor, RealTimeClock
+from brdct_common.realtime import StallLog
 from brdct_common.recording import SignalRecorder
 
 from .application import TcuApplication
@@ -40,6 +41,10 @@ class TcuProcess:
         self.node = node
         self.cfg = cfg
         self.monitor = DeadlineMonitor(app.dt)
+        # real time: ticks late enough for the plant to see a command timeout (1.5 ms DBC
+        # timeout minus one period), with their monotonic start (brdct benchmark realtime)
+        self.stalls = StallLog(threshold_s=0.0015 - app.dt)
+        self.clock_t0_s = None
         self.events: list = []
         self.signals = None
         if cfg.out_dir is not None and cfg.record_signals:
@@ -149,10 +154,14 @@ class TcuProcess:
                     ticks += 1
             else:
                 clock = RealTimeClock(dt)
+                self.clock_t0_s = clock.t0        # perf_counter at t = 0: event times -> host time
+                stalls = self.stalls
+                perf = time.perf_counter
                 last_rx = time.monotonic()
                 seen = False
                 while True:
                     lateness = clock.wait()
+                    stalls.note(perf(), lateness)
                     t = clock.now()
                     if node.drain(t) > 0:
                         last_rx = time.monotonic()
@@ -187,6 +196,8 @@ class TcuProcess:
             "fault_code": a.state.pin.fault_code, "fault_latched": a.supervision.faults.latched,
             "fault_flags": a.supervision.faults.flags,
             "deadline": self.monitor.summary(),
+            "clock_t0_perf_s": self.clock_t0_s,
+            "stalls": self.stalls.summary(),
             "rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,
                    "out_of_order": rx.out_of_order, "crc_error": rx.crc_error,
                    "bad_length": rx.bad_length, "out_of_range": rx.out_of_range,

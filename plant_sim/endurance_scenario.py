@@ -11,7 +11,8 @@ run is successful when it reaches its time limit or ``--max-seconds`` with shift
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 from .scenarios import (EXP_DEMO, PH_ENGAGED, PH_FAULT, PH_NEUTRAL, REQ_DOWNSHIFT, REQ_DRIVE, REQ_LAUNCH,
                         REQ_RESET_FAULT, REQ_UPSHIFT, RPM, Scenario)
@@ -27,6 +28,10 @@ class EnduranceScenario(Scenario):
     upshifts: int = 0
     downshifts: int = 0
     fault_resets: int = 0
+    #: host monotonic time (time.perf_counter) of each fault reset, so that the endurance
+    #: summary can put it next to the stalls both processes measured (brdct_common.realtime)
+    fault_reset_perf_s: list = field(default_factory=list)
+    fault_reset_codes: list = field(default_factory=list)
     _state: str = "launch"
     _since: float = 0.0
 
@@ -57,6 +62,8 @@ class EnduranceScenario(Scenario):
         if fw.phase == PH_FAULT and st != "reset":
             self._state = "reset"
             self.fault_resets += 1
+            self.fault_reset_perf_s.append(time.perf_counter())    # rare event, not per tick
+            self.fault_reset_codes.append(fw.fault_code)
             bench.brake_cmd = 0.0
             r.request = REQ_RESET_FAULT
             self.events.append((round(t, 4), "fault reset", f"code {fw.fault_code}"))
@@ -102,7 +109,9 @@ class EnduranceScenario(Scenario):
 
     def summary(self) -> dict:
         s = super().summary()
-        s.update({"upshifts": self.upshifts, "downshifts": self.downshifts, "fault_resets": self.fault_resets})
+        s.update({"upshifts": self.upshifts, "downshifts": self.downshifts, "fault_resets": self.fault_resets,
+                  "fault_reset_perf_s": list(self.fault_reset_perf_s),
+                  "fault_reset_codes": list(self.fault_reset_codes)})
         return s
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from brdct_common.can_node import CanNode, LockstepTimeout
 from brdct_common.clock import DeadlineMonitor, LockstepClock, RealTimeClock
+from brdct_common.realtime import StallLog
 from brdct_common.recording import SignalRecorder
 
 from .bench import ACT_CURRENT, ACT_HOLD, ACT_RETRACT, Bench, PS_OFF, PS_SPEED, PS_TORQUE
@@ -98,6 +99,9 @@ class PlantProcess:
             node.idle_work.append(self.truth.write_pending)   # rows formatted in the slack
         self.gear_rejects = 0
         self.lockstep_wait_s = 0.0     # wall time waiting for the firmware's answer (lockstep run)
+        # real time: ticks late enough for the firmware to see its inputs time out (1.5 ms DBC
+        # timeout minus one period), with their monotonic start (brdct benchmark realtime)
+        self.stalls = StallLog(threshold_s=0.0015 - bench.tick_s)
         # fault injection (issue 6): a scenario may carry a plant_sim.fault_injection.FaultSchedule
         self.fault_schedule = getattr(scenario, "fault_schedule", None)
 
@@ -305,6 +309,7 @@ class PlantProcess:
                 if not lockstep:
                     node.run_idle_work()      # recording writes in the slack before the deadline
                     clock.wait()
+                    self.stalls.note(perf(), clock.last_lateness_s)
         except Exception as exc:  # reported in the summary, recordings still flushed below
             error = f"{type(exc).__name__}: {exc}"
             traceback.print_exc()
@@ -357,6 +362,7 @@ class PlantProcess:
             "plant_clamped": self.clamped, "plant_cmd_timeouts": self.cmd_timeouts,
             "plant_flags": b.flags, "self_lock_events": b.self_lock_events,
             "plant_tick_compute": self.monitor.summary(),
+            "plant_stalls": self.stalls.summary(),
             "params_source": b.params.source, "params_sha256": b.params.sha256,
             "bench_variation": (b.params.variation.as_dict() if b.params.variation is not None else None),
         })

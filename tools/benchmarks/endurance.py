@@ -22,7 +22,12 @@ import sys
 import time
 from pathlib import Path
 
+from brdct_common.realtime import attribute_fault_resets
 from tools.run.launcher import resolve_bus
+
+#: a stall this long or longer lets the peer's 1.5 ms command/input timeout (DBC
+#: BrdctTimeoutUs of TCU_ACTUATOR_CMD and the sensor frames) expire
+COMMAND_TIMEOUT_S = 0.0015
 
 
 def _wait(proc: subprocess.Popen, timeout_s: float):
@@ -40,7 +45,8 @@ def _wait(proc: subprocess.Popen, timeout_s: float):
 
 def run_endurance(duration_s: float, out: Path, *, bus: str = "auto", channel: str | None = None,
                   realtime_setup: bool = True, cpus: list[int] | None = None,
-                  plant_realtime_setup: bool = True, plant_cpus: list[int] | None = None) -> dict:
+                  plant_realtime_setup: bool = True, plant_cpus: list[int] | None = None,
+                  record: str = "log") -> dict:
     iface, ch = resolve_bus(bus, channel)
     out.mkdir(parents=True, exist_ok=True)
     py = sys.executable
@@ -50,8 +56,13 @@ def run_endurance(duration_s: float, out: Path, *, bus: str = "auto", channel: s
         fw_cmd.append("--realtime-setup")
         for c in cpus or ():
             fw_cmd += ["--cpu", str(c)]
+    # CAN recording: the canutils log only. python-can's BLFWriter zlib-compresses a 128 kB
+    # container every ~1000 frames inside the plant's loop (measured 2-3 ms under FIFO, 13-20
+    # ms on the loaded host): a periodic plant stall past the 1.5 ms timeout that made every
+    # launch end in an input-timeout fault reset (issue 10; a writer thread in
+    # brdct_common/recording.py would let the plant keep BLF as well).
     pl_cmd = [py, "-m", "plant_sim", *common, "--scenario", "endurance", "--out", str(out),
-              "--max-seconds", str(duration_s), "--quiet"]
+              "--max-seconds", str(duration_s), "--quiet", "--record", record]
     if realtime_setup and plant_realtime_setup:
         # The plant is a real-time loop too: without SCHED_FIFO it is preempted by the FIFO
         # firmware (which spins before every deadline) and by every other process on the host,
@@ -91,8 +102,52 @@ def run_endurance(duration_s: float, out: Path, *, bus: str = "auto", channel: s
         p = out / name
         if p.exists():
             res[name.split("_")[0]] = json.loads(p.read_text())
+    res["attribution"] = attribution(res)
     (out / "endurance.json").write_text(json.dumps(res, indent=2, default=str))
     return res
+
+
+def attribution(res: dict, window_s: float = 0.5) -> dict:
+    """Each fault reset of the run next to the stall that caused it (time since the plant's
+    start, length, process) from both processes' stall logs; resets with no stall in the
+    ``window_s`` before them are listed as unattributed, and ``long_stalls`` counts the stalls
+    longer than the command timeout (a run with none must complete its shifts)."""
+    fw = res.get("firmware", {})
+    pl = res.get("plant", {})
+    stalls = {"firmware": [tuple(x) for x in fw.get("stalls", {}).get("stalls", [])],
+              "plant": [tuple(x) for x in pl.get("plant_stalls", {}).get("stalls", [])]}
+    resets = pl.get("fault_reset_perf_s", [])
+    codes = pl.get("fault_reset_codes", [None] * len(resets))
+    # times printed from the firmware's t = 0 (its event times), else from the first record
+    t_ref = fw.get("clock_t0_perf_s") or min([*resets, *(a for v in stalls.values() for a, _ in v)], default=0.0)
+    rows = []
+    for a, code in zip(attribute_fault_resets(resets, stalls, window_s), codes):
+        st = a["stall"]
+        rows.append({"t_s": a["t_s"] - t_ref, "fault_code": code,
+                     "stall": None if st is None else {"process": st["process"], "t_s": st["start_s"] - t_ref,
+                                                       "length_s": st["length_s"], "lead_s": st["lead_s"]}})
+    long_stalls = {k: sum(1 for _, ln in v if ln + 0.0005 > COMMAND_TIMEOUT_S) for k, v in stalls.items()}
+    return {"window_s": window_s, "resets": rows, "unattributed": sum(1 for r in rows if r["stall"] is None),
+            "long_stalls": long_stalls,
+            "stalls_truncated": {k: d.get("count", 0) - d.get("recorded", 0)
+                                 for k, d in (("firmware", fw.get("stalls", {})), ("plant", pl.get("plant_stalls", {})))}}
+
+
+def format_attribution(att: dict, limit: int = 20) -> list:
+    """Lines of the attribution: one per fault reset (first ``limit``), then the totals."""
+    lines = []
+    rows = att.get("resets", [])
+    for r in rows[:limit]:
+        st = r["stall"]
+        cause = ("no stall in the %.1f s before it" % att["window_s"]) if st is None else \
+            f"{st['process']} stall at {st['t_s']:.4f} s, {st['length_s'] * 1e3:.2f} ms long, {st['lead_s'] * 1e3:.1f} ms before"
+        lines.append(f"fault reset at {r['t_s']:.4f} s (code {r['fault_code']}): {cause}")
+    if len(rows) > limit:
+        lines.append(f"... {len(rows) - limit} more fault resets in endurance.json")
+    ls = att.get("long_stalls", {})
+    lines.append(f"fault resets {len(rows)}, unattributed {att.get('unattributed', 0)}; stalls >= command timeout "
+                 f"(1.5 ms silence): firmware {ls.get('firmware', 0)}, plant {ls.get('plant', 0)}")
+    return lines
 
 
 def _us(x) -> str:
@@ -122,6 +177,8 @@ def format_report(res: dict) -> str:
                  f"scenario: {pl.get('reason')}")
     for line in fw.get("realtime", []):
         lines.append(f"firmware realtime: {line}")
+    if "attribution" in res:
+        lines += format_attribution(res["attribution"])
     return "\n".join(lines)
 
 
