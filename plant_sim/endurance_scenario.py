@@ -7,6 +7,13 @@ with ``brake_nm`` until the clutch-1 shaft is below ``downshift_rpm`` -> power-o
 2->1 (small positive torque) -> gear 1, brake off, full demand -> up-shift again. If the
 firmware ends in FAULT_SAFE the driver requests RESET_FAULT and launches again (counted). The
 run is successful when it reaches its time limit or ``--max-seconds`` with shifts completed.
+
+Before that relaunch the bench host brings the rig to rest, as an operator would: the load
+brake stops the vehicle and the PMSM drive is held in its own speed loop at 0 rad/s. Why the
+PMSM too: FAULT_SAFE and NEUTRAL command 0 Nm and the drive has no drag, so it kept coasting at
+~170 rad/s; a launch from that slip with the launch's clutch torque never locked up within the
+firmware's 6 s launch limit (NEUTRAL, abort reason 6), and the real-time endurance run then
+completed no shifts after its first fault reset.
 """
 from __future__ import annotations
 
@@ -14,6 +21,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+from .bench import PS_SPEED
 from .scenarios import (EXP_DEMO, PH_ENGAGED, PH_FAULT, PH_NEUTRAL, REQ_DOWNSHIFT, REQ_DRIVE, REQ_LAUNCH,
                         REQ_RESET_FAULT, REQ_UPSHIFT, RPM, Scenario)
 
@@ -25,6 +33,7 @@ class EnduranceScenario(Scenario):
     brake_nm: float = 400.0
     upshift_rpm: float = 300.0
     downshift_rpm: float = 200.0
+    rest_rad_s: float = 1.0             # vehicle and PMSM slower than this: at rest, relaunch
     upshifts: int = 0
     downshifts: int = 0
     fault_resets: int = 0
@@ -70,9 +79,15 @@ class EnduranceScenario(Scenario):
             return
         if st == "reset":
             if fw.phase == PH_NEUTRAL:
-                if w_c1 > 1.0:
+                moving = False
+                if w_c1 > self.rest_rad_s:
                     bench.brake_cmd = self.brake_nm        # stop before launching again
-                else:
+                    moving = True
+                if not -self.rest_rad_s <= bench.w_ps <= self.rest_rad_s:
+                    # the bench host's own drive speed loop, over the firmware's 0 Nm this tick
+                    bench.set_power_source(PS_SPEED, 0.0, 0.0)
+                    moving = True
+                if not moving:
                     bench.brake_cmd = 0.0
                     self._state = "launch"
                     r.driver_torque_nm = self.ps_torque_nm
