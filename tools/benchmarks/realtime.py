@@ -3,6 +3,7 @@
 1. A bare Python 0.5 ms sleep-and-spin loop (``RealTimeClock``, nothing else per tick) in a
    child process with the firmware's real-time setup (``configure_realtime``: SCHED_FIFO
    priority 50 if permitted, the same CPU affinity, mlockall, frozen GC) for ``--bare-seconds``.
+   By default the bare loop and the firmware are pinned to CPU 0 and the plant to CPU 1.
 2. Right after, on the same host, the two-process bench in real time (``brdct benchmark
    endurance``: firmware and plant over CAN, endurance scenario) for ``--duration``.
 
@@ -110,8 +111,11 @@ def main(argv=None) -> int:
     ap.add_argument("--channel", default=None)
     ap.add_argument("--out", default="out/realtime")
     ap.add_argument("--cpu", type=int, action="append", default=None,
-                    help="CPU affinity of the bare loop and the firmware (repeatable)")
-    ap.add_argument("--plant-cpu", type=int, action="append", default=None, help="plant CPU affinity (repeatable)")
+                    help="CPU affinity of the bare loop and the firmware (repeatable; default 0 on a "
+                         "host with 2 or more CPUs)")
+    ap.add_argument("--plant-cpu", type=int, action="append", default=None,
+                    help="plant CPU affinity (repeatable; default 1 on a host with 2 or more CPUs)")
+    ap.add_argument("--no-pinning", action="store_true", help="leave both processes unpinned")
     ap.add_argument("--bare-child", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--json", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -123,6 +127,13 @@ def main(argv=None) -> int:
             print(f"brdct benchmark realtime: --{name.replace('_', '-')} must be > 0 s, got {getattr(args, name)}",
                   file=sys.stderr)
             return 2
+    if not args.no_pinning and (os.cpu_count() or 1) >= 2:
+        # one core each: unpinned, the FIFO firmware (priority 50, spinning 150 us before each
+        # deadline) preempts the plant (45) whenever the scheduler puts both on one core, and
+        # that preemption lands in the plant's compute time (measured: p99 316-355 us
+        # unpinned, 282 us pinned, same host)
+        args.cpu = args.cpu if args.cpu is not None else [0]
+        args.plant_cpu = args.plant_cpu if args.plant_cpu is not None else [1]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     load_before = os.getloadavg()
