@@ -2,8 +2,17 @@
 
 - :class:`CanRecorder`: every frame to python-can's writers, by file suffix through
   ``can.Logger``: ``.blf`` (Vector binary logging format, ``BLFWriter``), ``.asc`` (Vector
-  ASCII, ``ASCWriter``) and ``.log`` (candump / can-utils, ``CanutilsLogWriter``). FD, BRS and
-  ESI flags are kept in all three.
+  ASCII, ``ASCWriter``), ``.log`` (candump / can-utils, ``CanutilsLogWriter``) and ``.mf4``
+  (ASAM MDF 4.1 bus logging, ``MF4Writer``; needs asammdf, the ``mdf`` extra). FD, BRS, ESI
+  and the direction (``is_rx``) are kept in all four.
+- :class:`RecordingBus`: a python-can bus wrapper that records every frame this node puts on
+  the bus (``is_rx`` False) and takes off it (``is_rx`` True), lockstep frames included, the
+  way a bus logger at the node's interface sees them.
+
+What a recording holds (docs/recordings.md): one channel name for the whole bus
+(``channel=``), absolute timestamps (``time_offset_s`` = the wall-clock Unix time of simulated
+time 0 is added to every frame's simulated time, so BLF/ASC/MF4 headers carry the run's real
+date and ``timestamp - time_offset_s`` is the simulated time), and the direction flag.
 - :class:`SignalRecorder`: decoded signals to a columnar CSV file with a fixed header
   (``time_s`` first).
 - :func:`read_can_log`, :func:`decode_log`, :func:`read_signals`: read recordings for
@@ -27,7 +36,9 @@ from __future__ import annotations
 
 import array
 import io
+import math
 import os
+import time
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Iterator, Optional, Sequence
 
@@ -36,15 +47,94 @@ import numpy as np
 
 __all__ = [
     "CanRecorder",
+    "RecordingBus",
     "SignalRecorder",
     "DecodedLog",
     "read_can_log",
     "decode_log",
     "read_signals",
     "CAN_FORMATS",
+    "mf4_available",
 ]
 
-CAN_FORMATS = ("blf", "asc", "log")
+CAN_FORMATS = ("blf", "asc", "log", "mf4")
+
+
+def mf4_available() -> bool:
+    """True when python-can's MF4Writer can run here (asammdf importable: the ``mdf`` extra)."""
+    try:
+        import asammdf  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _batched_mf4_writer(path: str, batch_frames: int):
+    """python-can's MF4Writer, fed data frames in batches.
+
+    MF4Writer appends every frame with its own ``MDF4.extend`` call, ~1 ms per frame here (a
+    0.5 ms tick carries ~3 frames): this subclass collects data frames into a preallocated
+    array of MF4Writer's own record type (``can.io.mf4.STD_DTYPE``, the ASAM bus-logging
+    ``CAN_DataFrame`` channel group) and extends the same group once per batch. The file's
+    layout, header and field values are MF4Writer's; error and remote frames go to its own
+    per-frame path (after the waiting batch, so each group stays in time order).
+    """
+    from can.io import mf4
+    from can.util import channel2int, len2dlc
+
+    class BatchedMF4Writer(mf4.MF4Writer):
+        def __init__(self, file, batch: int) -> None:
+            super().__init__(file)
+            self._batch = np.zeros(batch, dtype=mf4.STD_DTYPE)
+            self._times = np.zeros(batch, dtype="<f8")
+            self._n = 0
+            b = self._batch
+            self._cols = tuple(b[f"CAN_DataFrame.{k}"] for k in
+                               ("BusChannel", "ID", "IDE", "DLC", "DataLength", "DataBytes", "Dir", "EDL", "BRS", "ESI"))
+
+        def on_message_received(self, msg: can.Message) -> None:
+            if msg.is_remote_frame or msg.is_error_frame:
+                self.write_batch()
+                super().on_message_received(msg)
+                return
+            timestamp = msg.timestamp
+            if timestamp is None:
+                timestamp = self.last_timestamp
+            else:
+                self.last_timestamp = max(self.last_timestamp, timestamp)
+            i = self._n
+            ch, fid, ide, dlc, length, data, direction, edl, brs, esi = self._cols
+            channel = channel2int(msg.channel)
+            ch[i] = 0 if channel is None else channel
+            fid[i] = msg.arbitration_id
+            ide[i] = msg.is_extended_id
+            size = len(msg.data)
+            length[i] = size
+            data[i, :size] = np.frombuffer(msg.data, np.uint8)
+            data[i, size:] = 0
+            direction[i] = 0 if msg.is_rx else 1
+            if msg.is_fd:
+                dlc[i] = len2dlc(msg.dlc)
+                esi[i], brs[i], edl[i] = msg.error_state_indicator, msg.bitrate_switch, 1
+            else:
+                dlc[i] = msg.dlc
+                esi[i] = brs[i] = edl[i] = 0
+            self._times[i] = timestamp - self._start_time
+            self._n = i + 1
+            if self._n == len(self._times):
+                self.write_batch()
+
+        def write_batch(self) -> None:
+            n = self._n
+            if n:
+                self._mdf.extend(0, [(self._times[:n].copy(), None), (self._batch[:n].copy(), None)])
+                self._n = 0
+
+        def stop(self) -> None:
+            self.write_batch()
+            super().stop()
+
+    return BatchedMF4Writer(path, batch_frames)
 
 
 class CanRecorder:
@@ -54,25 +144,42 @@ class CanRecorder:
     :param basename: file stem, default ``"can"``.
     :param formats: subset of :data:`CAN_FORMATS`.
     :param writer_kwargs: optional ``{fmt: {kwarg: value}}`` passed to the python-can writer.
+    :param channel: the one channel name of the bus, written on every frame (None: each
+        frame's own ``channel``). A frame sent by this node carries the codec's channel, a
+        received one the bus's; without one name can-utils' ``log2asc`` makes two channels.
+    :param time_offset_s: added to every frame's timestamp when it is written [s]; None: the
+        wall-clock Unix time when the files have been opened (what the processes use: their
+        simulated time 0, so timestamps are absolute and MF4's header start, taken when its
+        writer opens, is never after a frame).
 
     ``on_message(msg)`` is also available as ``on_message_received`` so the recorder can be
-    used as a ``can.Listener`` with ``can.Notifier``.
+    used as a ``can.Listener`` with ``can.Notifier``; it keeps the frame's ``is_rx``.
+    :meth:`record` sets the direction explicitly (:class:`RecordingBus`).
     """
 
     def __init__(
         self,
         out_dir: str | os.PathLike,
         basename: str = "can",
-        formats: Sequence[str] = CAN_FORMATS,
+        formats: Sequence[str] = ("blf", "asc", "log"),
         writer_kwargs: Optional[dict] = None,
         batch_frames: int = 256,
+        channel: Optional[str] = None,
+        time_offset_s: Optional[float] = 0.0,
     ) -> None:
         formats = tuple(formats)
         if not formats:
-            raise ValueError("CanRecorder: formats must name at least one of blf, asc, log")
+            raise ValueError("CanRecorder: formats must name at least one of " + ", ".join(CAN_FORMATS))
         for fmt in formats:
             if fmt not in CAN_FORMATS:
                 raise ValueError(f"CanRecorder: unknown format {fmt!r}; expected one of {', '.join(CAN_FORMATS)}")
+        if "mf4" in formats and not mf4_available():
+            raise ValueError("CanRecorder: format 'mf4' needs the Python package asammdf "
+                             "(pip install 'brdct[mdf]'; scripts/setup.sh installs it)")
+        if time_offset_s is not None and not math.isfinite(time_offset_s):
+            raise ValueError(f"CanRecorder: time_offset_s must be finite, got {time_offset_s!r}")
+        self.channel = channel
+        self.time_offset_s = 0.0 if time_offset_s is None else float(time_offset_s)
         os.makedirs(out_dir, exist_ok=True)
         self.paths = {fmt: os.path.join(os.fspath(out_dir), f"{basename}.{fmt}") for fmt in formats}
         self.frames = 0
@@ -88,26 +195,36 @@ class CanRecorder:
         self._pending = 0
         try:
             for fmt in formats:
-                self._writers.append(can.Logger(self.paths[fmt], **kwargs.get(fmt, {})))
+                if fmt == "mf4":
+                    self._writers.append(_batched_mf4_writer(self.paths[fmt], self.batch_frames))
+                else:
+                    self._writers.append(can.Logger(self.paths[fmt], **kwargs.get(fmt, {})))
         except Exception:
             self.close()
             raise
+        if time_offset_s is None:
+            self.time_offset_s = time.time()
 
     @property
     def closed(self) -> bool:
         return self._closed
 
     def on_message(self, msg: can.Message) -> None:
-        """Record one frame in every format.
+        """Record one frame in every format, with the frame's own ``is_rx``.
 
         The frame is copied into a preallocated slot (no allocation, ~1 us); the writers see it
         at the next :meth:`write_pending` (the loops call it while they wait for the peer, off
         the tick path), when ``batch_frames`` frames are waiting, or on ``flush``/``close``.
         Files and their bytes are the same as writing each frame at once."""
+        self.record(msg, msg.is_rx, msg.timestamp)
+
+    def record(self, msg: can.Message, is_rx: bool, timestamp: float) -> None:
+        """Record one frame with direction ``is_rx`` (False: this node sent it) at
+        ``timestamp`` [s, before ``time_offset_s``]; see :meth:`on_message`."""
         if self._closed:
             raise ValueError(f"CanRecorder: on_message after close ({', '.join(self.paths.values())})")
         m = self._pool[self._pending]
-        m.timestamp = msg.timestamp
+        m.timestamp = timestamp
         m.arbitration_id = msg.arbitration_id
         m.is_extended_id = msg.is_extended_id
         m.is_remote_frame = msg.is_remote_frame
@@ -120,7 +237,7 @@ class CanRecorder:
         else:
             m.data[:] = data
         m.is_fd = msg.is_fd
-        m.is_rx = msg.is_rx
+        m.is_rx = is_rx
         m.bitrate_switch = msg.bitrate_switch
         m.error_state_indicator = msg.error_state_indicator
         self._pending += 1
@@ -142,10 +259,20 @@ class CanRecorder:
             return 0
         pool = self._pool
         writers = self._writers
+        offset = self.time_offset_s
+        channel = self.channel
         for i in range(n):
             m = pool[i]
+            # here, not in record(): the sum is a new float, and record() runs on the tick path
+            m.timestamp += offset
+            if channel is not None:
+                m.channel = channel
             for writer in writers:
                 writer.on_message_received(m)
+        for writer in writers:
+            write_batch = getattr(writer, "write_batch", None)
+            if write_batch is not None:
+                write_batch()
         self._pending = 0
         return n
 
@@ -186,6 +313,44 @@ class CanRecorder:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+class RecordingBus:
+    """A python-can bus that records, in ``recorder``, every frame sent through it (``is_rx``
+    False) and every frame received from it (``is_rx`` True): the node's whole traffic in the
+    order the node saw it, lockstep frames included (``BrdctLockstepOnly`` in the DBC; filter
+    them by id, ``brdct convert --drop-lockstep``). A frame whose ``send`` raised is not
+    recorded: it never reached the bus.
+
+    ``clock``: optional callable returning the node's loop time [s] (lockstep: simulated time);
+    received frames are recorded at ``clock()`` instead of the bus's receive stamp, so sent and
+    received frames share one time base on every bus kind (SocketCAN stamps with the kernel's
+    wall clock). Sent frames are recorded at their ``timestamp`` (the loop sets it).
+
+    Everything else (``shutdown``, ``cork``/``uncork``, ``channel_info``, ...) is the wrapped
+    bus's: ``hasattr(recording_bus, "cork")`` is True exactly when the wrapped bus batches.
+    Per frame this adds one call and one slot copy (:meth:`CanRecorder.record`), no allocation.
+    """
+
+    def __init__(self, bus: can.BusABC, recorder: "CanRecorder", clock=None) -> None:
+        self.bus = bus
+        self.recorder = recorder
+        self.clock = clock
+
+    def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
+        self.bus.send(msg, timeout)
+        self.recorder.record(msg, False, msg.timestamp)
+
+    def recv(self, timeout: Optional[float] = None) -> Optional[can.Message]:
+        msg = self.bus.recv(timeout)
+        if msg is not None:
+            clock = self.clock
+            self.recorder.record(msg, True, msg.timestamp if clock is None else clock())
+        return msg
+
+    def __getattr__(self, name: str):
+        # only reached for names this class does not define: the wrapped bus answers
+        return getattr(self.__dict__["bus"], name)
 
 
 class SignalRecorder:

@@ -47,7 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="inject a fault: KIND[,trigger=time|launch|torque|inertia][,delay=S][,duration=S]"
                          "[,clutch=1|2][,value=X] (repeatable; kinds in docs/faults.md)")
     ap.add_argument("--out", default=None, help="output directory for recordings and summary")
-    ap.add_argument("--record", default="blf,log", help="CAN log formats (blf, asc, log), comma separated")
+    ap.add_argument("--record", default=None,
+                    help="CAN log formats (blf, asc, log, mf4), comma separated; default blf,log "
+                         "and mf4 when asammdf is installed (the mdf extra)")
     ap.add_argument("--max-seconds", type=float, default=None, help="stop after this simulated time")
     ap.add_argument("--peer-timeout", type=float, default=10.0,
                     help="lockstep: seconds without the firmware's answer before giving up (flushes logs)")
@@ -61,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from brdct_common.can_node import CanNode
-    from brdct_common.recording import CanRecorder
+    from brdct_common.recording import CanRecorder, RecordingBus, mf4_available
     from .process import PlantConfig, PlantProcess
 
     try:
@@ -108,10 +110,22 @@ def main(argv=None) -> int:
         return 3
     signal.signal(signal.SIGTERM, _terminate)
     recorder = None
-    if out is not None and args.record:
-        formats = tuple(f.strip() for f in args.record.split(",") if f.strip())
-        recorder = CanRecorder(out, basename="can", formats=formats)
-    node = CanNode(bus, "BENCH", recorder=recorder)
+    record = args.record if args.record is not None else ("blf,log,mf4" if mf4_available() else "blf,log")
+    if out is not None and record:
+        formats = tuple(f.strip() for f in record.split(",") if f.strip())
+        try:
+            # one channel name for the bus; timestamps = wall-clock Unix time of sim time 0 + sim time
+            recorder = CanRecorder(out, basename="can", formats=formats, time_offset_s=None,
+                                   channel=str(getattr(bus, "channel", None) or args.channel or args.bus))
+        except (ValueError, OSError) as exc:
+            print(f"brdct plant: --record {record}: {exc}", file=sys.stderr)
+            bus.shutdown()
+            return 2
+        # the recorder sits at the node's bus interface: own frames tx, lockstep frames included
+        bus = RecordingBus(bus, recorder)
+    node = CanNode(bus, "BENCH")
+    if recorder is not None:
+        node.idle_work.append(recorder.write_pending)   # writes in the loop's slack, off the tick
     if events:
         from brdct_common.bus_faults import BusFaultInjector
         from .fault_injection import FaultSchedule
@@ -122,6 +136,8 @@ def main(argv=None) -> int:
     proc = PlantProcess(Bench(params), scenario, node,
                         PlantConfig(clock=args.clock, out_dir=out, max_ticks=max_ticks,
                                     lockstep_timeout_s=args.peer_timeout))
+    if recorder is not None:
+        bus.clock = lambda: proc.bench.t   # received frames at the loop's (simulated) time
 
     if args.realtime_setup:
         from brdct_common.realtime import configure_realtime

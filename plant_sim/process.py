@@ -350,6 +350,8 @@ class PlantProcess:
             "lockstep_wait_s": self.lockstep_wait_s,
             "lockstep_spin_preempted": getattr(node, "spin_preempted", 0),
             "error": error,
+            # CAN log timestamps are this Unix time + simulated time (brdct_common.recording)
+            "can_log_time_origin_unix_s": getattr(getattr(node.bus, "recorder", None), "time_offset_s", None),
             "plant_rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,
                          "out_of_order": rx.out_of_order, "crc_error": rx.crc_error,
                          "bad_length": rx.bad_length, "out_of_range": rx.out_of_range,
