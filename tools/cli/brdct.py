@@ -17,6 +17,8 @@ COMMANDS = {
     "demo": ("tools.cli.demo", "the demo: up-shift and tie-up comparison on both benches"),
     "experiments": ("tools.cli.demo:experiments_main", "run the paper's experiments and print the side-by-side tables"),
     "sweep": ("tools.analysis.sweep", "Monte-Carlo sweep of tie-up / up-shift scenarios"),
+    "convert": ("tools.analysis.convert", "a run's CAN recording as ASC, BLF, MF4 or decoded CSV"),
+    "dbc": ("tools.design.dbc_export", "the DBC as ARXML, KCD, SYM or XLSX (canmatrix), with what each loses"),
     "faults": ("tools.analysis.fault_campaign", "fault campaign table"),
     "benchmark": ("tools.benchmarks.benchmark", "benchmarks: firmware, plant, codec, unix-bus, endurance"),
 }
