@@ -57,7 +57,12 @@ METRICS = (("peak_negative_torque_Nm", "Peak negative clutch-1 torque [Nm]"),
 
 
 class SweepError(Exception):
-    """A sweep cannot run as configured (message names the option or the missing package)."""
+    """A sweep cannot run as configured (message names the option or the missing package);
+    ``exit_code`` 2 for a configuration error, 3 for a scheduler that does not answer."""
+
+    def __init__(self, message: str, exit_code: int = 2):
+        super().__init__(message)
+        self.exit_code = exit_code
 
 
 # ------------------------------------------------------------------------------------------
@@ -169,7 +174,7 @@ def run_task(task: dict) -> dict:
             bench.plant.bench.set_disk_temperature(1, task["disk_temp_c"])   # surface and body
             bench.plant.bench.set_disk_temperature(2, task["disk_temp_c"])
             try:
-                summary = bench.run(max_ticks=MAX_TICKS)
+                summary = bench.run(max_ticks=int(task.get("max_ticks") or MAX_TICKS))
             finally:
                 bench.close()
             row.update(success=bool(summary["success"]), reason=summary["reason"],
@@ -196,57 +201,139 @@ def run_task(task: dict) -> dict:
 
 # ------------------------------------------------------------------------------------------
 # executors
-def _dask_client(address: str):
-    """(Client of the Dask scheduler at ``address``, dask.distributed.as_completed);
-    SweepError naming the package if dask.distributed is not importable."""
+def _import_distributed(where: str):
     try:
-        from dask.distributed import Client, as_completed
+        import distributed
     except ImportError as exc:
-        raise SweepError(f"--address {address}: needs the Python package 'distributed' "
+        raise SweepError(f"{where}: needs the Python package 'distributed' "
                          f"(dask[distributed], the 'sweep' extra of brdct), which is not importable "
-                         f"here ({exc}); without --address the sweep runs on local processes") from None
+                         f"here ({exc}); without {where.split()[0]} the sweep runs on local processes") from None
+    return distributed
+
+
+def _dask_client(address: str, timeout_s: float = 10.0):
+    """(Client of the Dask scheduler at ``address``, dask.distributed.as_completed);
+    SweepError naming the package if dask.distributed is not importable, or the address if
+    no scheduler answers there within ``timeout_s``."""
+    distributed = _import_distributed(f"--address {address}")
     try:
-        return Client(address, timeout="10s"), as_completed
+        return distributed.Client(address, timeout=f"{timeout_s}s"), distributed.as_completed
     except (OSError, TimeoutError) as exc:
-        raise SweepError(f"--address {address}: cannot connect to the Dask scheduler: {exc}") from None
+        raise SweepError(f"--address {address}: cannot connect to the Dask scheduler: "
+                         f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", 3) from None
 
 
-def run_tasks(tasks: list[dict], jobs: int, address: str | None = None, progress=None) -> list[dict]:
+def start_local_cluster(workers: int, dashboard: bool = True):
+    """A dask.distributed.LocalCluster of ``workers`` worker processes (one thread each: a run
+    is single-threaded Python), scheduler and workers on 127.0.0.1 only, the dashboard on
+    127.0.0.1 at a free port (None when disabled or bokeh is missing)."""
+    distributed = _import_distributed("--cluster local")
+    cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1",
+                                       dashboard_address="127.0.0.1:0" if dashboard else None,
+                                       silence_logs=40)    # logging.ERROR: the progress line stays readable
+    return cluster
+
+
+def _worker_losses(dask_scheduler, keys) -> dict:
+    """On the scheduler: how often each task was on a worker that died while running it
+    (TaskState.suspicious; the scheduler re-runs such a task, up to
+    distributed.scheduler.allowed-failures times, then fails it with KilledWorker)."""
+    return {k: dask_scheduler.tasks[k].suspicious for k in keys if k in dask_scheduler.tasks}
+
+
+def _failed_row(task: dict, exc: BaseException) -> dict:
+    row = dict(task)
+    row.update(success=False, reason=f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}",
+               sim_time_s=None, wall_s=None)
+    row.update({k: None for k, _ in METRICS})
+    return row
+
+
+def run_on_client(client, tasks: list[dict], done, as_completed=None) -> None:
+    """Map the tasks on a dask.distributed Client (impure: each run is a new simulation) and
+    call ``done(index, row)`` as they complete. A task whose worker died is re-run by the
+    scheduler; its row gets ``worker_retries`` (how many times) and a task that exhausted the
+    scheduler's allowed failures comes back as a failed row (KilledWorker), not an exception."""
+    if as_completed is None:
+        from distributed import as_completed
+    futures = client.map(run_task, tasks, pure=False)
+    index = {f.key: i for i, f in enumerate(futures)}
+    rows: dict = {}
+    for fut in as_completed(futures):
+        i = index[fut.key]
+        try:
+            rows[i] = fut.result()
+        except Exception as exc:  # KilledWorker, or the run's process could not start
+            rows[i] = _failed_row(tasks[i], exc)
+        rows[i]["worker_retries"] = 0
+        done(i, rows[i], final=False)
+    # the futures are still held, so the scheduler still knows the tasks
+    losses = client.run_on_scheduler(_worker_losses, keys=list(index))
+    for key, i in index.items():
+        rows[i]["worker_retries"] = int(losses.get(key, 0))
+        done(i, rows[i], final=True)
+
+
+def run_tasks(tasks: list[dict], jobs: int, address: str | None = None, progress=None,
+              cluster: str | None = None, on_cluster=None, connect_timeout_s: float = 10.0) -> list[dict]:
     """Run the tasks and return their rows in task order.
 
-    ``address`` given: dask.distributed Client.map on that scheduler. Otherwise ``jobs`` local
-    worker processes (ProcessPoolExecutor, spawn context: no state inherited from this process);
-    ``jobs == 1`` runs in this process. ``progress(done, total, failed)`` after each task.
+    ``address`` given: dask.distributed Client.map on that scheduler. ``cluster == "local"``: a
+    LocalCluster of ``jobs`` worker processes on 127.0.0.1 started here (``on_cluster(cluster,
+    client)`` is called once it is up, e.g. to print the dashboard address). Otherwise ``jobs``
+    local worker processes (ProcessPoolExecutor, spawn context: no state inherited from this
+    process); ``jobs == 1`` runs in this process. ``progress(done, total, failed)`` after each
+    task. Each row has ``worker_retries``: how many times its run was restarted because the
+    worker running it died (Dask only; the local pool does not re-run).
     """
     rows: list = [None] * len(tasks)
     failed = 0
 
-    def _done(i: int, row: dict) -> None:
+    def _done(i: int, row: dict, final: bool = False) -> None:
         nonlocal failed
+        if final:
+            rows[i] = row
+            return
         rows[i] = row
         failed += not row["success"]
         if progress is not None:
             progress(sum(r is not None for r in rows), len(tasks), failed)
 
-    if address is not None:
-        client, dask_completed = _dask_client(address)
+    if address is not None or cluster is not None:
+        lc = None
+        if cluster is not None:
+            try:
+                lc = start_local_cluster(jobs)
+            except (OSError, TimeoutError, RuntimeError) as exc:
+                raise SweepError(f"--cluster local: the LocalCluster did not start: {exc}", 3) from None
+            distributed = _import_distributed("--cluster local")
+            client, dask_completed = distributed.Client(lc), distributed.as_completed
+        else:
+            client, dask_completed = _dask_client(address, connect_timeout_s)
         try:
-            futures = client.map(run_task, tasks, pure=False)
-            index = {f.key: i for i, f in enumerate(futures)}
-            for fut in dask_completed(futures):
-                _done(index[fut.key], fut.result())
+            if on_cluster is not None:
+                on_cluster(lc, client)
+            run_on_client(client, tasks, _done, dask_completed)
         finally:
             client.close()
+            if lc is not None:
+                lc.close()
     elif jobs == 1:
         for i, task in enumerate(tasks):
-            _done(i, run_task(task))
+            _done(i, {**run_task(task), "worker_retries": 0})
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
         with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
             for fut in as_completed(futures):
-                _done(futures[fut], fut.result())
+                i = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as exc:  # BrokenProcessPool: a worker process died
+                    row = _failed_row(tasks[i], exc)
+                _done(i, {**row, "worker_retries": 0})
     return rows
 
 
@@ -260,7 +347,7 @@ def _values(rows: list[dict], key: str) -> np.ndarray:
 
 
 def summarise(rows: list[dict], comfort_m_per_s3: float = COMFORT_JERK_M_PER_S3) -> list[dict]:
-    """Per scenario x variant x metric: n, failed runs, median, p5, p95, min, max (numpy
+    """Per scenario x variant x metric: n, failed runs, runs retried after their worker died, median, p5, p95, min, max (numpy
     percentiles, linear interpolation) over the runs that completed the shift; for the jerk also
     the fraction of those runs above the comfort limit."""
     out = []
@@ -269,10 +356,11 @@ def summarise(rows: list[dict], comfort_m_per_s3: float = COMFORT_JERK_M_PER_S3)
         groups.setdefault((r["scenario"], r["variant"]), []).append(r)
     for (sc, v), rs in groups.items():
         failed = sum(not r["success"] for r in rs)
+        retried = sum(bool(r.get("worker_retries")) for r in rs)
         for key, label in METRICS:
             x = _values(rs, key)
             s = {"scenario": sc, "variant": v, "metric": key, "label": label, "n": int(x.size),
-                 "runs": len(rs), "failed_runs": failed,
+                 "runs": len(rs), "failed_runs": failed, "retried_runs": retried,
                  "median": None, "p5": None, "p95": None, "min": None, "max": None,
                  "frac_above_comfort": None}
             if x.size:
@@ -288,8 +376,10 @@ def summarise(rows: list[dict], comfort_m_per_s3: float = COMFORT_JERK_M_PER_S3)
 def format_summary(summary: list[dict]) -> str:
     """The summary as a plain-text table."""
     from tools.analysis.experiments import _fmt
-    head = ("Scenario", "Variant", "Metric", "n", "fail", "median", "p5", "p95", f">{COMFORT_JERK_M_PER_S3:g} m/s^3")
-    body = [(s["scenario"], s["variant"], s["metric"], str(s["n"]), str(s["failed_runs"]), _fmt(s["median"]),
+    head = ("Scenario", "Variant", "Metric", "n", "fail", "retried", "median", "p5", "p95",
+            f">{COMFORT_JERK_M_PER_S3:g} m/s^3")
+    body = [(s["scenario"], s["variant"], s["metric"], str(s["n"]), str(s["failed_runs"]),
+             str(s.get("retried_runs", 0)), _fmt(s["median"]),
              _fmt(s["p5"]), _fmt(s["p95"]),
              "" if s["frac_above_comfort"] is None else f"{100 * s['frac_above_comfort']:.0f} %")
             for s in summary]
@@ -304,7 +394,7 @@ CSV_COLUMNS = ("scenario", "variant", "index", "seed", "sensor_seed", "spread_se
                "mu_physical_scale", "disk_temp_c", "force_part_friction", "success", "reason", "sim_time_s",
                "peak_negative_torque_Nm", "max_jerk_m_per_s3", "max_jerk_shift_m_per_s3", "eq15_rms_error_Nm",
                "eq15_max_error_Nm", "eq34_rms_error_Nm", "eq34_max_error_Nm", "torque_phase_s",
-               "settling_25_s", "plant_temp1_start_c", "wall_s")
+               "settling_25_s", "plant_temp1_start_c", "wall_s", "worker_retries")
 
 
 def write_csv(rows: list[dict], path: Path) -> None:
@@ -472,12 +562,27 @@ def build_parser() -> argparse.ArgumentParser:
                     help="sampling range of one quantity (repeatable); defaults: "
                          + ", ".join(f"{f.name}={f.default[0]:g},{f.default[1]:g}"
                                      for f in dataclasses.fields(SamplingSpace)))
-    ap.add_argument("--address", type=_address, default=None,
-                    help="Dask scheduler (tcp://host:port): run the tasks there instead of locally")
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--address", type=_address, default=None,
+                       help="Dask scheduler (tcp://host:port): run the tasks there instead of locally")
+    where.add_argument("--cluster", choices=("local",), default=None,
+                       help="local: start a dask.distributed.LocalCluster of --jobs worker processes on "
+                            "127.0.0.1 (dashboard on 127.0.0.1) and run the tasks there")
+    ap.add_argument("--connect-timeout", type=float, default=10.0, metavar="S",
+                    help="seconds to wait for the --address scheduler (default 10)")
     ap.add_argument("--no-spread", action="store_true",
                     help="nominal bench in every run (no facing-mu spread, no spring/touch-point/lever "
                          "tolerances; plant_sim/variation.py); default: one spread draw per sample")
     return ap
+
+
+def _show_cluster(cluster, client) -> None:
+    """Where the Dask scheduler and its dashboard are (stderr)."""
+    link = getattr(client, "dashboard_link", None) if client is not None else None
+    sched = client.scheduler.address if client is not None and client.scheduler is not None else "?"
+    n = len(client.scheduler_info().get("workers", {})) if client is not None else 0
+    print(f"brdct sweep: Dask scheduler {sched}, {n} worker(s), dashboard "
+          f"{link or 'disabled (needs bokeh>=3.1)'}", file=sys.stderr, flush=True)
 
 
 def _progress_line(t0: float):
@@ -496,11 +601,12 @@ def main(argv=None) -> int:
     if problem:
         print(f"brdct sweep: {problem}", file=sys.stderr)
         return 2
-    if args.address is not None:
+    if args.address is not None or args.cluster is not None:
+        opt = f"--address {args.address}" if args.address else f"--cluster {args.cluster}"
         try:
             import dask.distributed  # noqa: F401  (checked before any run starts)
         except ImportError as exc:
-            print(f"brdct sweep: --address {args.address} needs the Python package 'distributed' "
+            print(f"brdct sweep: {opt} needs the Python package 'distributed' "
                   f"(dask[distributed], the 'sweep' extra), not importable here ({exc})", file=sys.stderr)
             return 2
     space = SamplingSpace(**dict(args.range))
@@ -509,19 +615,30 @@ def main(argv=None) -> int:
     if args.no_spread:
         for t in tasks:
             t["spread_seed"] = None
-    where = f"Dask scheduler {args.address}" if args.address else f"{args.jobs} local process(es)"
-    print(f"brdct sweep: {len(tasks)} runs ({args.samples} samples x {len(args.scenarios)} scenario(s) x "
-          f"{len(args.variants)} variant(s)) on {where}, seed {args.seed}", file=sys.stderr)
+    where = (f"Dask scheduler {args.address}" if args.address else
+             f"a Dask LocalCluster of {args.jobs} worker process(es)" if args.cluster else
+             f"{args.jobs} local process(es)")
+    plan = (f"brdct sweep: {len(tasks)} runs ({args.samples} samples x {len(args.scenarios)} scenario(s) x "
+            f"{len(args.variants)} variant(s)) on {where}, seed {args.seed}")
+
+    def on_cluster(cluster, client) -> None:   # printed once the scheduler answered
+        print(plan, file=sys.stderr)
+        _show_cluster(cluster, client)
+
+    if args.address is None and args.cluster is None:
+        print(plan, file=sys.stderr)
     t0 = time.monotonic()
     try:
-        rows = run_tasks(tasks, args.jobs, args.address, _progress_line(t0))
+        rows = run_tasks(tasks, args.jobs, args.address, _progress_line(t0), cluster=args.cluster,
+                         on_cluster=on_cluster, connect_timeout_s=args.connect_timeout)
     except SweepError as exc:
         print(f"brdct sweep: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
     wall = time.monotonic() - t0
     summary = summarise(rows)
     config = {"seed": args.seed, "samples": args.samples, "scenarios": list(args.scenarios),
               "variants": list(args.variants), "jobs": args.jobs, "address": args.address,
+              "cluster": args.cluster,
               "space": dataclasses.asdict(space), "comfort_jerk_m_per_s3": COMFORT_JERK_M_PER_S3,
               "wall_time_s": wall, "sample_seeds": [d.seed for d in draws],
               "bench_spread": not args.no_spread}
@@ -535,7 +652,10 @@ def main(argv=None) -> int:
         print(f"\n{len(failed)} of {len(rows)} runs did not complete the shift:", file=sys.stderr)
         for reason, n in sorted(reasons.items(), key=lambda kv: -kv[1]):
             print(f"  {n} x {reason}", file=sys.stderr)
-    print(f"\n{len(rows)} runs in {wall:.0f} s; outputs: " + ", ".join(str(p) for p in paths.values()))
+    retried = sum(bool(r.get("worker_retries")) for r in rows)
+    print(f"\n{len(rows)} runs in {wall:.0f} s: {len(rows) - len(failed)} completed the shift, "
+          f"{len(failed)} failed, {retried} retried after their worker died; outputs: "
+          + ", ".join(str(p) for p in paths.values()))
     return 0
 
 
