@@ -1,5 +1,6 @@
-"""brdct sweep: reproducible sampling, a tiny real sweep over two local processes, the Dask
-path without dask, and the command line's bad-argument handling."""
+"""brdct sweep: reproducible sampling, a tiny real sweep over two local processes, the same
+tasks on a real dask.distributed LocalCluster (identical rows, a killed worker's task re-run and
+counted), the Dask path without dask, and the command line's bad-argument handling."""
 from __future__ import annotations
 
 import csv
@@ -174,41 +175,95 @@ def test_unwritable_output_directory_exit_2(tmp_path, capsys):
     assert len(err) == 1 and str(f / "sub") in err[0]
 
 
-def test_dask_path_maps_every_task_and_keeps_task_order(monkeypatch):
-    """With a scheduler address the tasks go to Client.map (impure: each run is a new
-    simulation) on that address, and the rows come back in task order although the futures
-    complete in another order. dask is not installed here: a stand-in module with the same
-    Client / as_completed interface records the calls."""
-    import types
-    calls = {}
+def _short_tasks(n_samples: int = 1, max_ticks: int = 400):
+    """Real sweep tasks cut to ``max_ticks`` plant ticks (0.2 s simulated): the executors are
+    under test here, not the shift."""
+    tasks = make_tasks(draw_samples(22, n_samples), ("tieup",), ("brdct", "conventional"))
+    for t in tasks:
+        t.update(spread_seed=None, max_ticks=max_ticks)
+    return tasks
 
-    class Future:
-        def __init__(self, key, value):
-            self.key, self._value = key, value
 
-        def result(self):
-            return self._value
+def _figures(rows):
+    return [{k: v for k, v in r.items() if k not in ("wall_s", "worker_retries")} for r in rows]
 
-    class Client:
-        def __init__(self, address, timeout=None):
-            calls["address"] = address
 
-        def map(self, fn, tasks, pure=True):
-            calls["pure"], calls["n"] = pure, len(tasks)
-            return [Future(f"run_task-{i}", fn(t)) for i, t in enumerate(tasks)]
+@pytest.fixture(scope="module")
+def pool_rows():
+    """The reference: the same tasks on the local process pool (2 spawned processes)."""
+    pytest.importorskip("distributed")
+    return sweep.run_tasks(_short_tasks(), 2)
 
-        def close(self):
-            calls["closed"] = True
 
-    fake = types.ModuleType("dask.distributed")
-    fake.Client = Client
-    fake.as_completed = lambda futures: reversed(list(futures))
-    monkeypatch.setitem(sys.modules, "dask", types.ModuleType("dask"))
-    monkeypatch.setitem(sys.modules, "dask.distributed", fake)
-    monkeypatch.setattr(sweep, "run_task", lambda t: {**t, "success": True})
-    tasks = make_tasks(draw_samples(4, 3), ("tieup",), ("brdct", "conventional"))
-    seen = []
-    rows = sweep.run_tasks(tasks, 2, "tcp://10.0.0.5:8786", progress=lambda d, n, f: seen.append((d, n, f)))
-    assert calls == {"address": "tcp://10.0.0.5:8786", "pure": False, "n": 6, "closed": True}
-    assert [(r["index"], r["variant"]) for r in rows] == [(t["index"], t["variant"]) for t in tasks]
-    assert seen[-1] == (6, 6, 0)
+def test_local_cluster_gives_the_process_pool_results(pool_rows):
+    """--cluster local: a real dask.distributed.LocalCluster (2 worker processes, 127.0.0.1)
+    returns, in task order, exactly the rows of the local process pool for the same seed
+    (every figure, bit for bit: a lockstep run is deterministic), and no run was retried."""
+    seen = {}
+
+    def on_cluster(cluster, client):
+        seen["scheduler"] = client.scheduler.address
+        seen["workers"] = [w["host"] for w in client.scheduler_info()["workers"].values()]
+
+    rows = sweep.run_tasks(_short_tasks(), 2, cluster="local", on_cluster=on_cluster)
+    assert seen["scheduler"].startswith("tcp://127.0.0.1:")
+    assert seen["workers"] == ["127.0.0.1", "127.0.0.1"]
+    assert _figures(rows) == _figures(pool_rows)
+    assert [r["worker_retries"] for r in rows] == [0, 0]
+    assert all(r["sim_time_s"] is not None for r in rows)
+
+
+def test_worker_killed_mid_run_is_retried_and_counted(pool_rows):
+    """A worker process is SIGKILLed while it runs a task (the moment the scheduler hands the
+    first task to it, seen by a scheduler plugin: no sleeps). The scheduler re-runs that task on
+    a live worker; the sweep returns every row with the pool's figures, the killed task's row
+    says worker_retries == 1, the others 0, and the summary table counts one retried run."""
+    import os
+    import signal as sig
+    import threading
+
+    from distributed.diagnostics.plugin import SchedulerPlugin
+
+    handed = threading.Event()
+    killed = {}
+
+    class FirstHandOut(SchedulerPlugin):
+        def __init__(self, scheduler):
+            self.scheduler = scheduler
+
+        def transition(self, key, start, finish, *args, **kwargs):
+            if finish == "processing" and not handed.is_set():
+                killed["key"] = key
+                killed["worker"] = self.scheduler.tasks[key].processing_on.address
+                handed.set()
+
+    def on_cluster(cluster, client):
+        pids = client.run(os.getpid)
+        cluster.scheduler.add_plugin(FirstHandOut(cluster.scheduler))
+
+        def kill():
+            if handed.wait(timeout=300):
+                os.kill(pids[killed["worker"]], sig.SIGKILL)
+                killed["done"] = True
+        threading.Thread(target=kill, daemon=True).start()
+
+    rows = sweep.run_tasks(_short_tasks(), 2, cluster="local", on_cluster=on_cluster)
+    assert killed.get("done")
+    assert _figures(rows) == _figures(pool_rows)
+    assert sorted(r["worker_retries"] for r in rows) == [0, 1]
+    assert all(r["success"] is not None and "KilledWorker" not in r["reason"] for r in rows)
+    table = sweep.format_summary(sweep.summarise(rows))
+    retried_col = table.splitlines()[0].split().index("retried")
+    assert {line.split()[retried_col] for line in table.splitlines()[2:]} == {"1", "0"}
+
+
+def test_unreachable_scheduler_one_line_exit_3(tmp_path, capsys):
+    """--address of a port where no scheduler listens: exit 3 after the connect timeout, one
+    stderr line naming the address, no traceback, no outputs."""
+    pytest.importorskip("distributed")
+    rc = sweep.main(["--samples", "1", "--address", "tcp://127.0.0.1:1", "--connect-timeout", "1",
+                     "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 3
+    assert len(err) == 1 and "tcp://127.0.0.1:1" in err[0] and "Traceback" not in err[0], err
+    assert not (tmp_path / "samples.csv").exists()
