@@ -77,8 +77,11 @@ def _batched_mf4_writer(path: str, batch_frames: int):
     array of MF4Writer's own record type (``can.io.mf4.STD_DTYPE``, the ASAM bus-logging
     ``CAN_DataFrame`` channel group) and extends the same group once per batch. The file's
     layout, header and field values are MF4Writer's; error and remote frames go to its own
-    per-frame path (after the waiting batch, so each group stays in time order).
+    per-frame path (after the waiting batch, so each group stays in time order). The header's
+    start time is the first frame's (MF4Writer takes the moment it was created).
     """
+    from datetime import datetime
+
     from can.io import mf4
     from can.util import channel2int, len2dlc
 
@@ -88,6 +91,7 @@ def _batched_mf4_writer(path: str, batch_frames: int):
             self._batch = np.zeros(batch, dtype=mf4.STD_DTYPE)
             self._times = np.zeros(batch, dtype="<f8")
             self._n = 0
+            self._started = False
             b = self._batch
             self._cols = tuple(b[f"CAN_DataFrame.{k}"] for k in
                                ("BusChannel", "ID", "IDE", "DLC", "DataLength", "DataBytes", "Dir", "EDL", "BRS", "ESI"))
@@ -101,6 +105,12 @@ def _batched_mf4_writer(path: str, batch_frames: int):
             if timestamp is None:
                 timestamp = self.last_timestamp
             else:
+                if not self._started:
+                    # MF4Writer dates the file when it is created; the first frame is the
+                    # start of the measurement (same as ASC/BLF, and right for brdct convert)
+                    self._started = True
+                    self._start_time = self.last_timestamp = timestamp
+                    self._mdf.header.start_time = datetime.fromtimestamp(timestamp).astimezone()
                 self.last_timestamp = max(self.last_timestamp, timestamp)
             i = self._n
             ch, fid, ide, dlc, length, data, direction, edl, brs, esi = self._cols
@@ -135,6 +145,35 @@ def _batched_mf4_writer(path: str, batch_frames: int):
             super().stop()
 
     return BatchedMF4Writer(path, batch_frames)
+
+
+def _dated_asc_writer(path: str):
+    """python-can's ASCWriter with the ``date`` header line of the first frame.
+
+    ASCWriter writes ``date`` = the moment it was created and ``Begin Triggerblock`` = the
+    first frame, with the frame times relative to the latter; python-can's own ASCReader (and
+    CANalyzer) take ``date`` as the start, so a file written after its frames (brdct convert)
+    or opened before the first frame is read back shifted. Rewriting the three header lines at
+    the first frame (nothing else is in the file yet) makes both the same."""
+    from datetime import datetime
+
+    class DatedASCWriter(can.ASCWriter):
+        def log_event(self, message: str, timestamp: Optional[float] = None) -> None:
+            if not self.header_written and timestamp is not None:
+                # the header has ms resolution: start the relative times on that ms grid, so
+                # date + relative time is the frame's time to the file's 1 us resolution
+                t0 = math.floor(timestamp * 1000.0) / 1000.0
+                date = self._format_header_datetime(datetime.fromtimestamp(t0))
+                self.file.seek(0)
+                self.file.truncate()
+                self.file.write(f"date {date}\nbase hex  timestamps absolute\ninternal events logged\n"
+                                f"Begin Triggerblock {date}\n")
+                self.header_written = True
+                self.started = self.last_timestamp = t0
+                super().log_event("Start of measurement", t0)
+            super().log_event(message, timestamp)
+
+    return DatedASCWriter(path)
 
 
 class CanRecorder:
@@ -197,6 +236,8 @@ class CanRecorder:
             for fmt in formats:
                 if fmt == "mf4":
                     self._writers.append(_batched_mf4_writer(self.paths[fmt], self.batch_frames))
+                elif fmt == "asc" and not kwargs.get(fmt):
+                    self._writers.append(_dated_asc_writer(self.paths[fmt]))
                 else:
                     self._writers.append(can.Logger(self.paths[fmt], **kwargs.get(fmt, {})))
         except Exception:

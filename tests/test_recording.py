@@ -105,8 +105,8 @@ def test_close_is_idempotent_and_recording_after_close_is_refused(tmp_path):
     rec.close()
     with pytest.raises(ValueError, match="after close"):
         rec.on_message(_frames()[0])
-    with pytest.raises(ValueError, match="unknown format 'mf4'"):
-        CanRecorder(tmp_path, formats=("mf4",))
+    with pytest.raises(ValueError, match="unknown format 'mf5'"):
+        CanRecorder(tmp_path, formats=("mf5",))
 
 
 def test_signal_recorder_round_trip_exact_values(tmp_path):
