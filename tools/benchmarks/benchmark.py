@@ -9,6 +9,7 @@ BENCHMARKS = {
     "plant": "tools.benchmarks.bench_plant",         # plant cost per tick, x real time
     "codec": "tools.benchmarks.bench_codec",         # our codec vs cantools encode/decode
     "all": "tools.benchmarks.bench_all",             # every issue-10 speed figure beside its target
+    "recording": "tools.benchmarks.bench_recording",  # CAN log writers per frame (BLF, log, ASC, MF4)
     "unix-bus": "tools.benchmarks.bench_unix_bus",   # brdct_unix latency vs python-can virtual
     "dob": "tools.analysis.dob_comparison",        # part-friction disturbance observer vs plain eq 15
     "endurance": "tools.benchmarks.endurance",       # real-time endurance run (firmware + plant over CAN)
