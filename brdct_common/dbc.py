@@ -13,6 +13,11 @@ Custom attributes used (all per message unless stated):
 - ``BrdctLockstepOnly`` – ``Yes`` for simulation-infrastructure frames never sent in real time.
 - database: ``BusType`` (``"CAN FD"``/``"CAN"``), ``Baudrate`` and ``BaudrateCANFD`` in bit/s.
 
+Standard attributes: ``VFrameFormat`` is set **per message** (``StandardCAN_FD`` = 14) for every
+FD frame, not only as the default (canmatrix and the tools built on it read only the
+per-message value; the lint checks it); ``GenMsgCycleTime`` shows 1 ms for the 0.5 ms frames
+(docs/can_contract.md, "Where the 0.5 ms period is").
+
 Lint rule for "physical" signals (which must carry a unit and a min/max range): a signal is
 *non-physical* (exempt) when any of these holds
 
@@ -216,6 +221,11 @@ def lint_database(db) -> list[str]:
         for sender in message.senders:
             if sender not in nodes:
                 problems.append(f"message {name}: sender {sender} is not a node")
+        if message.is_fd and (message.dbc is None or "VFrameFormat" not in message.dbc.attributes):
+            # cantools takes FD from the attribute default; canmatrix (ARXML/KCD export) and
+            # other tools read only the per-message value and would see a classic frame
+            problems.append(f"message {name}: CAN FD only through the VFrameFormat default; add "
+                            f"BA_ \"VFrameFormat\" BO_ {message.frame_id} 14;")
         cycle_us = message_attribute(message, "BrdctCycleTimeUs") or 0
         gen_ms = message_attribute(message, "GenMsgCycleTime") or 0
         if not cycle_us and not gen_ms:

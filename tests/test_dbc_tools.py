@@ -154,3 +154,16 @@ def test_export_into_a_file_path_is_refused(tmp_path, capsys):
     assert dbc_export.main(["export", "--format", "arxml", "--out", str(f / "x.arxml")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(f) in err[0]
+
+
+def test_lint_requires_the_per_message_frame_format(tmp_path):
+    """A DBC whose FD frame is FD only through the VFrameFormat default is reported by the lint
+    (canmatrix reads it as classic), naming the message and the line to add."""
+    from brdct_common.dbc import lint_database
+    text = DEFAULT_DBC_PATH.read_text().replace('BA_ "VFrameFormat" BO_ 272 14;\n', "")
+    path = tmp_path / "no_fd_272.dbc"
+    path.write_text(text)
+    problems = lint_database(load_database(path, strict=False))
+    assert [p for p in problems if "VFrameFormat" in p] == \
+        ['message BENCH_SENSORS: CAN FD only through the VFrameFormat default; add BA_ "VFrameFormat" BO_ 272 14;']
+    assert not [f for f in canmatrix_formats.loadp_flat(str(path)).frames if f.name == "BENCH_SENSORS"][0].is_fd
