@@ -158,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     ex = sub.add_parser("export", help="write the DBC as ARXML, KCD, SYM or XLSX (canmatrix)")
     ex.add_argument("--format", required=True, choices=FORMATS)
-    ex.add_argument("--out", type=Path, default=None, help="output file (default dbc/brdct_bench.<format>)")
+    ex.add_argument("--out", type=Path, default=None, help="output file (default ./brdct_bench.<format>)")
     ex.add_argument("--dbc", type=Path, default=None, help="source DBC (default dbc/brdct_bench.dbc)")
     lo = sub.add_parser("losses", help="round-trip every format and print what each cannot carry")
     lo.add_argument("--dbc", type=Path, default=None)
@@ -180,10 +180,10 @@ def main(argv=None) -> int:
                 print(f"{fmt}: {format_losses(lost)}")
             return 0
         from brdct_common.dbc import DEFAULT_DBC_PATH
-        out = args.out if args.out is not None else DEFAULT_DBC_PATH.with_suffix(f".{args.format}")
+        out = args.out if args.out is not None else Path(DEFAULT_DBC_PATH.stem + f".{args.format}")
         if out.suffix.lower() != f".{args.format}":
             raise ExportError(f"--out {out}: must end in .{args.format} (canmatrix picks the writer by suffix)")
-        if not out.parent.is_dir():
+        if not out.parent.is_dir() and str(out.parent) not in ("", "."):
             raise ExportError(f"--out {out}: directory {out.parent} does not exist")
         try:
             with open(out, "ab"):
