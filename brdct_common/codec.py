@@ -8,7 +8,7 @@ mask/shift, scale, offset, raw limits).  The class methods ``encode``/``validate
 them (the readable reference); at build, a specialised version of both (and of ``decode``)
 with every constant inlined, the whole frame packed by one ``struct.Struct``, received fields
 read through memoryviews of a preallocated receive buffer and the message's E2E profile
-(:class:`brdct_common.e2e.Profile1Crc8`) inlined is generated (``codec.source``) and bound on
+(:class:`brdct_common.e2e.Profile11` or :class:`~brdct_common.e2e.Profile05`, from the DBC) inlined is generated (``codec.source``) and bound on
 the instance, shadowing the class methods.  Generating code at start-up is the technique of ``collections.namedtuple`` and
 ``dataclasses``; tests check the generated and generic versions agree bit for bit.
 
@@ -33,8 +33,8 @@ import types
 
 import can
 
-from brdct_common.dbc import message_timing, signal_layout_error, MessageTiming
-from brdct_common.e2e import Profile1Crc8
+from brdct_common.dbc import e2e_config, message_timing, signal_layout_error, MessageTiming
+from brdct_common.e2e import DATA_ID_MODE_BOTH, make_profile
 
 DECODE_OK = 0
 DECODE_BAD_LENGTH = 1
@@ -189,9 +189,29 @@ class MessageCodec:
         self._counter_index = self._index.get("Counter", -1)
         if self.e2e and (self._crc_index < 0 or self._counter_index < 0):
             raise CodecLayoutError(f"message {self.name}: E2E message without Crc/Counter signal")
-        # The E2E step is a per-message object (counter, CRC, their place in the frame), so
-        # another AUTOSAR profile replaces this line and nothing else in the codec.
-        self.e2e_profile = Profile1Crc8(self.frame_id, self.length) if self.e2e else None
+        # The E2E step is a per-message object (counter, CRC, their place in the frame) of the
+        # profile the DBC names (BrdctE2E, BrdctE2EDataId): the codec does not know profiles.
+        self.e2e_config = e2e_config(message) if self.e2e else None
+        self.e2e_profile = None
+        if self.e2e_config is not None:
+            cfg = self.e2e_config
+            if cfg.data_id_mode != DATA_ID_MODE_BOTH:
+                raise CodecLayoutError(f"message {self.name}: E2E data id mode {cfg.data_id_mode} "
+                                       f"is not supported by the codec (use Both)")
+            try:
+                self.e2e_profile = make_profile(cfg.profile, cfg.data_id, self.length, cfg.data_id_mode)
+            except ValueError as exc:
+                raise CodecLayoutError(f"message {self.name}: {exc}") from None
+            prof = self.e2e_profile
+            for sig_i, offset, size in ((self._crc_index, prof.crc_offset, prof.crc_size),
+                                        (self._counter_index, prof.counter_offset, None)):
+                s = signals[sig_i]
+                if size is not None and (s.start != 8 * offset or s.length != 8 * size):
+                    raise CodecLayoutError(f"message {self.name}: {prof.name} needs signal {s.name} "
+                                           f"at bits {8 * offset}..{8 * (offset + size) - 1}")
+                if size is None and s.start // 8 != offset:
+                    raise CodecLayoutError(f"message {self.name}: {prof.name} needs signal {s.name} "
+                                           f"in byte {offset}")
         # Specialised per-frame functions (constants inlined, loop unrolled); they shadow the
         # generic class methods encode/validate, which remain the readable reference.
         self.source = _generate_source(self)
@@ -204,6 +224,7 @@ class MessageCodec:
         namespace.update(self._rx_views)
         if self.e2e_profile is not None:
             namespace.update(self.e2e_profile.namespace)
+            namespace.update(self.e2e_profile.bind({"buf": self.buffer, "rx": self._rx}))
         exec(compile(self.source, f"<codec {self.name}>", "exec"), namespace)
         self.encode = types.MethodType(namespace["encode"], self)
         self.validate = types.MethodType(namespace["validate"], self)
@@ -300,7 +321,7 @@ class MessageCodec:
                 buf[b] = (buf[b] & self._keeps[i]) | ((raw & self._masks[i]) << self._shifts[i])
         if e2e:
             crc = self.e2e_profile.crc(buf)
-            buf[self.e2e_profile.crc_offset] = crc
+            self.e2e_profile.store_crc(buf, crc)
             values[crc_i] = crc + 0.0
         return self.message
 
@@ -315,7 +336,7 @@ class MessageCodec:
         if length != self.length or len(data) < length:
             return DECODE_BAD_LENGTH
         prof = self.e2e_profile
-        if prof is not None and prof.crc(data[:length] if len(data) != length else data) != data[prof.crc_offset]:
+        if prof is not None and prof.crc(data[:length] if len(data) != length else data) != prof.received_crc(data):
             return DECODE_CRC_ERROR
         out = self._scratch
         kinds = self._kinds
@@ -460,7 +481,8 @@ def _generate_source(codec: MessageCodec) -> str:
       comment at the validate generator) and emits a raw range check only where the DBC range
       is narrower than the bit range;
     - the E2E step (counter, CRC) is the source of the message's E2E profile object
-      (:class:`brdct_common.e2e.Profile1Crc8`), whose CRC avoids a Python loop per byte.
+      (:class:`brdct_common.e2e.Profile11`: CRC-8 without a Python loop per byte;
+      :class:`brdct_common.e2e.Profile05`: binascii.crc_hqx on build-time memoryviews).
     """
     n = codec._n
     prof = codec.e2e_profile
@@ -598,7 +620,7 @@ def _generate_source(codec: MessageCodec) -> str:
                  "            rx[k] = data[k]"]
         if prof is not None:
             lines += ["    " + ln for ln in prof.crc_lines("rx", "crc")]
-            lines += [f"    if crc != rx[{prof.crc_offset}]:",
+            lines += [f"    if crc != {prof.received_crc_expr('rx')}:",
                       f"        return {DECODE_CRC_ERROR}"]
         if names is None:
             lines += ["    " + ln for ln in reads]

@@ -9,7 +9,14 @@ Custom attributes used (all per message unless stated):
 - ``BrdctCycleTimeUs`` – transmission period in microseconds (the 0.5 ms cycle does not fit the
   millisecond ``GenMsgCycleTime``, which is kept for other tools as ``ceil(BrdctCycleTimeUs/1000)``).
 - ``BrdctTimeoutUs`` – receive timeout in microseconds; 0 means "not supervised" (lockstep frames).
-- ``BrdctE2E`` – ``None`` or ``Profile1Crc8`` (see :mod:`brdct_common.e2e`).
+- ``BrdctE2E`` – ``None``, ``Profile11`` (AUTOSAR E2E Profile 11, CRC-8, frames <= 30 bytes) or
+  ``Profile05`` (Profile 5, CRC-16, long frames); see :mod:`brdct_common.e2e`.
+- ``BrdctE2EDataId`` – the message's 16-bit E2E data ID; ``BrdctE2EDataIdMode`` – ``Both`` or
+  ``Nibble`` (Profile 11 only); ``BrdctE2EMaxDeltaCounter`` – largest counter step still OK;
+  ``BrdctE2EWindowSize``, ``BrdctE2EMinOkStateInit``, ``BrdctE2EMaxErrorStateInit``,
+  ``BrdctE2EMinOkStateValid``, ``BrdctE2EMaxErrorStateValid``, ``BrdctE2EMinOkStateInvalid``,
+  ``BrdctE2EMaxErrorStateInvalid`` – the receive state machine E2E_SM
+  (:mod:`brdct_common.e2e_state_machine`); all read by :func:`e2e_config`.
 - ``BrdctLockstepOnly`` – ``Yes`` for simulation-infrastructure frames never sent in real time.
 - database: ``BusType`` (``"CAN FD"``/``"CAN"``), ``Baudrate`` and ``BaudrateCANFD`` in bit/s.
 
@@ -48,7 +55,9 @@ ALIGNED_LENGTHS = (8, 16, 32)
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 
 E2E_NONE = "None"
-E2E_PROFILE1 = "Profile1Crc8"
+E2E_PROFILE11 = "Profile11"
+E2E_PROFILE05 = "Profile05"
+E2E_PROFILES = (E2E_PROFILE11, E2E_PROFILE05)
 
 
 class DbcError(ValueError):
@@ -61,7 +70,7 @@ class MessageTiming:
 
     cycle_s: transmission period in s (0.0 if the DBC has none).
     timeout_s: receive timeout in s; ``math.inf`` when the DBC says 0 (not supervised).
-    e2e: True for CRC-8 + alive counter protected messages (``BrdctE2E = Profile1Crc8``).
+    e2e: True for E2E protected messages (``BrdctE2E`` = ``Profile11`` or ``Profile05``).
     lockstep_only: True for simulation clock frames never sent in real-time mode.
     """
 
@@ -135,14 +144,88 @@ def message_timing(message) -> MessageTiming:
     timeout_us = message_attribute(message, "BrdctTimeoutUs") or 0
     e2e = message_attribute(message, "BrdctE2E")
     lockstep = message_attribute(message, "BrdctLockstepOnly")
-    if e2e not in (None, E2E_NONE, E2E_PROFILE1):
+    if e2e not in (None, E2E_NONE) + E2E_PROFILES:
         raise DbcError(f"message {message.name}: unknown BrdctE2E value {e2e!r}")
     return MessageTiming(
         cycle_s=cycle_us / 1e6,
         timeout_s=timeout_us / 1e6 if timeout_us > 0 else math.inf,
-        e2e=e2e == E2E_PROFILE1,
+        e2e=e2e in E2E_PROFILES,
         lockstep_only=lockstep == "Yes",
     )
+
+
+#: E2E_SM attributes (DBC name, E2EConfig field); all INT, defaults in the DBC.
+_E2E_SM_ATTRIBUTES = (
+    ("BrdctE2EWindowSize", "window_size"),
+    ("BrdctE2EMinOkStateInit", "min_ok_state_init"),
+    ("BrdctE2EMaxErrorStateInit", "max_error_state_init"),
+    ("BrdctE2EMinOkStateValid", "min_ok_state_valid"),
+    ("BrdctE2EMaxErrorStateValid", "max_error_state_valid"),
+    ("BrdctE2EMinOkStateInvalid", "min_ok_state_invalid"),
+    ("BrdctE2EMaxErrorStateInvalid", "max_error_state_invalid"),
+)
+
+
+@dataclass(frozen=True)
+class E2EConfig:
+    """E2E protection of one message from the DBC (``BrdctE2E*`` attributes).
+
+    profile: ``Profile11`` / ``Profile05``; data_id: 16-bit data ID; data_id_mode: ``Both`` /
+    ``Nibble``; max_delta_counter: largest counter step still OK (OKSOMELOST); the rest is the
+    E2E_SM configuration (AUTOSAR names in snake case, one window size for all states).
+    """
+
+    profile: str
+    data_id: int
+    data_id_mode: str
+    max_delta_counter: int
+    window_size: int
+    min_ok_state_init: int
+    max_error_state_init: int
+    min_ok_state_valid: int
+    max_error_state_valid: int
+    min_ok_state_invalid: int
+    max_error_state_invalid: int
+
+
+def e2e_config(message) -> E2EConfig | None:
+    """E2E configuration of ``message`` (None when ``BrdctE2E`` is None/absent).
+
+    Raises :class:`DbcError` naming message, attribute and value when the data ID is missing
+    or the state machine configuration is inconsistent (AUTOSAR E2E_SM constraints:
+    MinOk/MaxError counts fit the window, MinOkStateInvalid >= MinOkStateInit >= MinOkStateValid >= 1).
+    """
+    profile = message_attribute(message, "BrdctE2E")
+    if profile in (None, E2E_NONE):
+        return None
+    if profile not in E2E_PROFILES:
+        raise DbcError(f"message {message.name}: unknown BrdctE2E value {profile!r}")
+    where = f"message {message.name}"
+    data_id = message_attribute(message, "BrdctE2EDataId")
+    if data_id is None or data_id < 0:
+        raise DbcError(f"{where}: E2E message without BrdctE2EDataId")
+    mode = message_attribute(message, "BrdctE2EDataIdMode") or "Both"
+    max_delta = message_attribute(message, "BrdctE2EMaxDeltaCounter")
+    if max_delta is None or max_delta < 1:
+        raise DbcError(f"{where}: BrdctE2EMaxDeltaCounter {max_delta!r} must be >= 1")
+    sm = {}
+    for attr, field in _E2E_SM_ATTRIBUTES:
+        value = message_attribute(message, attr)
+        if value is None or value < 0:
+            raise DbcError(f"{where}: {attr} {value!r} must be an integer >= 0")
+        sm[field] = int(value)
+    w = sm["window_size"]
+    if w < 1:
+        raise DbcError(f"{where}: BrdctE2EWindowSize {w} must be >= 1")
+    for attr, field in _E2E_SM_ATTRIBUTES[1:]:
+        if sm[field] > w:
+            raise DbcError(f"{where}: {attr} {sm[field]} exceeds BrdctE2EWindowSize {w}")
+    if not 1 <= sm["min_ok_state_valid"] <= sm["min_ok_state_init"] <= sm["min_ok_state_invalid"]:
+        raise DbcError(f"{where}: E2E_SM needs 1 <= BrdctE2EMinOkStateValid "
+                       f"{sm['min_ok_state_valid']} <= BrdctE2EMinOkStateInit {sm['min_ok_state_init']} "
+                       f"<= BrdctE2EMinOkStateInvalid {sm['min_ok_state_invalid']}")
+    return E2EConfig(profile=profile, data_id=int(data_id), data_id_mode=mode,
+                     max_delta_counter=int(max_delta), **sm)
 
 
 def bus_bitrates(db) -> tuple[int, int, bool]:
@@ -200,10 +283,60 @@ def _raw_limits(signal) -> tuple[int, int]:
     return 0, (1 << signal.length) - 1
 
 
+def _e2e_lint(message, by_name) -> list[str]:
+    """Layout of the E2E header signals the message's profile requires (offset 0)."""
+    name = message.name
+    try:
+        cfg = e2e_config(message)
+    except DbcError as exc:
+        return [str(exc)]
+    problems = []
+    crc = by_name.get("Crc")
+    counter = by_name.get("Counter")
+    if cfg.profile == E2E_PROFILE11:
+        if message.length > 30:
+            problems.append(f"message {name}: Profile11 carries at most 30 bytes, frame has {message.length}")
+        if crc is None or crc.start != 0 or crc.length != 8 or crc.is_signed:
+            problems.append(f"message {name}: Profile11 needs unsigned Crc at bits 0..7")
+        if (counter is None or counter.start != 8 or counter.length != 4 or counter.is_signed
+                or counter.maximum != 14):
+            problems.append(f"message {name}: Profile11 needs unsigned Counter at bits 8..11 "
+                            f"with range 0..14")
+        if cfg.data_id_mode not in ("Both", "Nibble"):
+            problems.append(f"message {name}: unknown BrdctE2EDataIdMode {cfg.data_id_mode!r}")
+        elif cfg.data_id_mode == "Nibble":
+            problems.append(f"message {name}: BrdctE2EDataIdMode Nibble is not supported by the codecs")
+        if cfg.max_delta_counter > 14:
+            problems.append(f"message {name}: Profile11 BrdctE2EMaxDeltaCounter {cfg.max_delta_counter} > 14")
+    else:
+        if crc is None or crc.start != 0 or crc.length != 16 or crc.is_signed:
+            problems.append(f"message {name}: Profile05 needs unsigned 16-bit Crc at bits 0..15")
+        if (counter is None or counter.start != 16 or counter.length != 8 or counter.is_signed
+                or counter.maximum != 255):
+            problems.append(f"message {name}: Profile05 needs unsigned 8-bit Counter at bits 16..23 "
+                            f"with range 0..255")
+        if cfg.max_delta_counter > 255:
+            problems.append(f"message {name}: Profile05 BrdctE2EMaxDeltaCounter {cfg.max_delta_counter} > 255")
+    if not 0 <= cfg.data_id <= 0xFFFF:
+        problems.append(f"message {name}: BrdctE2EDataId {cfg.data_id} is not 16-bit")
+    return problems
+
+
 def lint_database(db) -> list[str]:
     """Contract violations of ``db`` as human-readable strings (empty list = clean)."""
     problems: list[str] = []
     nodes = {n.name for n in db.nodes}
+    data_ids: dict[int, str] = {}
+    for message in db.messages:
+        try:
+            cfg = e2e_config(message)
+        except DbcError:
+            continue                     # reported per message below
+        if cfg is not None:
+            other = data_ids.setdefault(cfg.data_id, message.name)
+            if other != message.name:
+                problems.append(f"message {message.name}: BrdctE2EDataId 0x{cfg.data_id:04X} "
+                                f"already used by {other} (data IDs must be unique)")
     for message in db.messages:
         name = message.name
         timing = message_timing(message)
@@ -230,14 +363,7 @@ def lint_database(db) -> list[str]:
                             f"period {timing.cycle_s} s")
         by_name = {s.name: s for s in message.signals}
         if timing.e2e:
-            crc = by_name.get("Crc")
-            counter = by_name.get("Counter")
-            if crc is None or crc.start != 0 or crc.length != 8 or crc.is_signed:
-                problems.append(f"message {name}: E2E message needs unsigned Crc at byte 0 (bits 0..7)")
-            if (counter is None or counter.start != 8 or counter.length != 4 or counter.is_signed
-                    or counter.maximum != 14):
-                problems.append(f"message {name}: E2E message needs unsigned Counter at bits 8..11 "
-                                f"with range 0..14")
+            problems += _e2e_lint(message, by_name)
         occupied: dict[int, str] = {}
         for signal in message.signals:
             where = f"message {name} signal {signal.name}"
