@@ -690,3 +690,13 @@ class Codebook:
             return self.by_name[name]
         except KeyError:
             raise KeyError(f"no message {name!r} in the DBC; known: {', '.join(self.by_name)}") from None
+
+
+def e2e_seal(message, frame) -> None:
+    """Write the E2E CRC of ``message``'s profile (DBC) into ``frame`` in place, computed by the
+    profile's reference CRC (tests and tools; not per tick).  No-op for non-E2E messages."""
+    cfg = e2e_config(message)
+    if cfg is None:
+        return
+    prof = make_profile(cfg.profile, cfg.data_id, int(message.length), cfg.data_id_mode)
+    prof.store_crc(frame, prof.reference_crc(frame))

@@ -1,26 +1,41 @@
-"""Receive supervision of one node's incoming CAN frames (alive counter, CRC, timeouts).
+"""Receive supervision of one node's incoming CAN frames (AUTOSAR E2E check + E2E_SM, timeouts).
 
-In the spirit of AUTOSAR E2E profile 1 state machines / opendbc's CANParser: every received
-frame goes through :meth:`RxMonitor.process`, which classifies it into exactly one of
+Every received frame goes through :meth:`RxMonitor.process`, which classifies it into exactly
+one of the outcomes below.  For E2E messages the outcome is also the AUTOSAR profile check
+status that is fed into the message's E2E state machine (:mod:`brdct_common.e2e_state_machine`,
+configured per message by the DBC ``BrdctE2E*`` attributes):
 
-========================  =========================================================  ========
-counter                   condition                                                  frame
-========================  =========================================================  ========
-``unknown_id``            id not received by this node, or an extended-id frame      dropped
-``bad_length``            payload length differs from the DBC length                  dropped
-``crc_error``             E2E CRC-8 mismatch                                          dropped
-``out_of_range``          a raw signal outside its DBC [min, max] (e.g. counter 15)   dropped
-``repeated``              same alive counter as the last accepted frame               dropped
-``out_of_order``          counter 1..7 steps behind the last accepted (mod 15)        dropped
-``lost``                  counter 2..7 steps ahead: adds the number of missing frames accepted
-(accepted)                counter 1 step ahead, first frame, or first after a timeout  accepted
-========================  =========================================================  ========
+========================  ============================================  =============  ========
+counter                   condition                                      E2E status     frame
+========================  ============================================  =============  ========
+``unknown_id``            id not received by this node, or extended id   -              dropped
+``bad_length``            payload length differs from the DBC length     ERROR          dropped
+``crc_error``             E2E CRC mismatch (profile 11 / 5)               ERROR          dropped
+``out_of_range``          a raw signal outside its DBC [min, max]         -              dropped
+                          (e.g. a Profile 11 counter 15)
+``repeated``              counter delta 0 (same counter as the last)      REPEATED       dropped
+``out_of_order``          counter delta > BrdctE2EMaxDeltaCounter         WRONGSEQUENCE  dropped
+                          (behind, or a jump too large to trust)
+``lost``                  delta 2..MaxDeltaCounter: adds delta - 1        OK             accepted
+(accepted)                delta 1                                         OK             accepted
+========================  ============================================  =============  ========
 
-``stale`` counts timeout events: a message goes from valid to invalid when
-``now_s - last_rx_s > timeout_s`` (DBC ``BrdctTimeoutUs``).  A message is never valid before
-its first accepted frame.  The first frame after a timeout re-synchronises the counter
-(no ``lost`` is added: the gap is already reported as ``stale``).  Non-E2E (lockstep) frames
-skip the counter/CRC checks; their DBC timeout of 0 means "not supervised" (never stale).
+delta = (counter - last counter) mod the profile's counter modulus (15 for Profile 11, 256 for
+Profile 5).  As the AUTOSAR profiles' check does, the last counter is updated by *every* frame
+with a correct CRC, dropped ones included: a sender that restarts its counter (4 -> 0) costs
+the one frame whose counter cannot be told from a delayed old one (WRONGSEQUENCE), and the
+next frame is in sequence again (OK) - no timeout, no state change.  The first frame after
+start or after a timeout has nothing it could be out of order with: it is accepted as the
+synchronisation frame whatever its counter (not counted; the state machine goes NODATA ->
+INIT), as the profiles' check state starts over (CheckInit) and the E2E_SM is re-initialised
+(E2E_SMCheckInit) at every timeout.
+
+A message is **valid** (usable by the application) while its E2E_SM is VALID and its last
+accepted frame is not older than ``timeout_s`` (DBC ``BrdctTimeoutUs``); ``stale`` counts the
+timeout events.  A frame failing E2E is never decoded into the codec's values (validate
+checks length and CRC before anything is published; commit happens only on acceptance).
+Non-E2E (lockstep) frames skip counter/CRC/state machine; their timeout of 0 means "not
+supervised" (never stale).
 
 Counters exist per message (on each :class:`RxState`) and in total (on the monitor).
 Per-frame processing is allocation-free: plain int/float attributes on preallocated objects.
@@ -32,11 +47,8 @@ import can
 
 from brdct_common.codec import (Codebook, MessageCodec, DECODE_OK, DECODE_BAD_LENGTH,
                                 DECODE_CRC_ERROR)
-from brdct_common.e2e import COUNTER_MODULUS
-
-#: Largest accepted forward jump of the alive counter (1 = no loss); larger jumps (8..14 mod
-#: 15) are read as 7..1 steps behind.
-MAX_COUNTER_DELTA = 7
+from brdct_common.e2e_state_machine import (E2EStateMachine, P_ERROR, P_OK, P_REPEATED,
+                                             P_WRONGSEQUENCE, SM_NODATA, SM_SEVERITY, SM_VALID)
 
 COUNTER_NAMES = ("lost", "repeated", "out_of_order", "crc_error", "bad_length", "out_of_range",
                  "stale")
@@ -51,8 +63,9 @@ class RxState:
     :data:`COUNTER_NAMES` as plain ints.
     """
 
-    __slots__ = ("codec", "index", "name", "timeout_s", "e2e", "valid", "last_rx_s",
-                 "last_counter", "accepted") + COUNTER_NAMES
+    __slots__ = ("codec", "index", "name", "timeout_s", "e2e", "valid", "fresh", "last_rx_s",
+                 "last_counter", "counter_modulus", "max_delta_counter", "sm", "last_status",
+                 "accepted") + COUNTER_NAMES
 
     def __init__(self, codec: MessageCodec, index: int):
         self.codec = codec
@@ -61,15 +74,34 @@ class RxState:
         self.timeout_s = codec.timeout_s
         self.e2e = codec.e2e
         self.valid = False
+        #: last accepted frame within the timeout (valid = fresh and E2E_SM VALID)
+        self.fresh = False
         self.last_rx_s = float("-inf")
-        self.last_counter = -1
+        prof = codec.e2e_profile
+        cfg = codec.e2e_config
+        self.counter_modulus = prof.counter_modulus if prof is not None else 1
+        self.max_delta_counter = cfg.max_delta_counter if cfg is not None else 0
+        #: E2E_SM of the message (None for non-E2E messages)
+        self.sm = E2EStateMachine(cfg) if cfg is not None else None
+        #: profile check state (CheckInit: counter = modulus - 1, so counter 0 is delta 1)
+        self.last_counter = self.counter_modulus - 1
+        #: E2E profile check status of the last frame (P_* code, -1 before any)
+        self.last_status = -1
         self.accepted = 0
         for name in COUNTER_NAMES:
             setattr(self, name, 0)
 
+    @property
+    def sm_state(self) -> int:
+        """E2E_SM state (SM_* code); SM_VALID for non-E2E messages once received."""
+        if self.sm is None:
+            return SM_VALID if self.fresh else SM_NODATA
+        return self.sm.state
+
     def __repr__(self) -> str:
         counts = ", ".join(f"{n}={getattr(self, n)}" for n in COUNTER_NAMES)
-        return f"RxState({self.name}, valid={self.valid}, accepted={self.accepted}, {counts})"
+        sm = "" if self.sm is None else f", sm={self.sm!r}"
+        return f"RxState({self.name}, valid={self.valid}, accepted={self.accepted}, {counts}{sm})"
 
 
 class RxMonitor:
@@ -116,13 +148,14 @@ class RxMonitor:
             self.unknown_id += 1
             return None
         codec = state.codec
-        if state.valid and now_s - state.last_rx_s > state.timeout_s:
+        if state.fresh and now_s - state.last_rx_s > state.timeout_s:
             self._timeout(state)
         data = msg.data
         if data is None:
             rc = DECODE_BAD_LENGTH
         else:
             rc = codec.validate(data, msg.dlc)
+        sm = state.sm
         if rc != DECODE_OK:
             if rc == DECODE_BAD_LENGTH:
                 state.bad_length += 1
@@ -133,36 +166,58 @@ class RxMonitor:
             else:
                 state.out_of_range += 1
                 self.out_of_range += 1
+                return None
+            if sm is not None:
+                state.last_status = P_ERROR
+                state.valid = sm.check(P_ERROR) == SM_VALID and state.fresh
             return None
-        if state.e2e:
+        if sm is not None:
             counter = codec.counter
-            last = state.last_counter
-            if last >= 0:
-                delta = (counter - last) % COUNTER_MODULUS
-                if delta == 0:
-                    state.repeated += 1
-                    self.repeated += 1
-                    return None
-                if delta > MAX_COUNTER_DELTA:
-                    state.out_of_order += 1
-                    self.out_of_order += 1
-                    return None
+            delta = (counter - state.last_counter) % state.counter_modulus
+            state.last_counter = counter      # every CRC-correct frame (profile check)
+            if sm.state == SM_NODATA:
+                status = P_OK                 # synchronisation frame (see module docstring)
+            elif delta == 0:
+                status = P_REPEATED
+            elif delta <= state.max_delta_counter:
+                status = P_OK
                 if delta > 1:
                     state.lost += delta - 1
                     self.lost += delta - 1
-            state.last_counter = counter
-        codec.commit()
-        state.last_rx_s = now_s
-        state.valid = True
+            else:
+                status = P_WRONGSEQUENCE
+            state.last_status = status
+            sm_state = sm.check(status)
+            if status != P_OK:
+                if status == P_REPEATED:
+                    state.repeated += 1
+                    self.repeated += 1
+                else:
+                    state.out_of_order += 1
+                    self.out_of_order += 1
+                state.valid = sm_state == SM_VALID and state.fresh
+                return None
+            codec.commit()
+            state.last_rx_s = now_s
+            state.fresh = True
+            state.valid = sm_state == SM_VALID
+        else:
+            codec.commit()
+            state.last_rx_s = now_s
+            state.fresh = True
+            state.valid = True
         state.accepted += 1
         self.accepted += 1
         return codec
 
     def _timeout(self, state: RxState) -> None:
         state.valid = False
-        state.last_counter = -1
+        state.fresh = False
         state.stale += 1
         self.stale += 1
+        if state.sm is not None:      # the check starts over: CheckInit + E2E_SMCheckInit
+            state.last_counter = state.counter_modulus - 1
+            state.sm.reset()
 
     def check_timeouts(self, now_s: float) -> int:
         """Mark messages whose last accepted frame is older than their timeout as invalid.
@@ -171,13 +226,22 @@ class RxMonitor:
         """
         invalid = 0
         for state in self.states:
-            if state.valid:
-                if now_s - state.last_rx_s > state.timeout_s:
-                    self._timeout(state)
-                    invalid += 1
-            else:
+            if state.fresh and now_s - state.last_rx_s > state.timeout_s:
+                self._timeout(state)
+            if not state.valid:
                 invalid += 1
         return invalid
+
+    def worst_e2e_state(self) -> int:
+        """Worst E2E_SM state (SM_* code) over the supervised E2E messages (INVALID > DEINIT >
+        NODATA > INIT > VALID; see TCU_DIAG.RxE2EState); SM_VALID when there are none."""
+        worst = SM_VALID
+        sev = SM_SEVERITY
+        for state in self.states:
+            sm = state.sm
+            if sm is not None and sev[sm.state] > sev[worst]:
+                worst = sm.state
+        return worst
 
     def all_valid(self, indices) -> bool:
         """True if every message at the (preallocated) ``indices`` of :attr:`states` is valid."""

@@ -147,7 +147,8 @@ class FrameIO:
         d = self.c_diag.values
         ix = self.diag_index
         rx = self.rx
-        d[ix["RtFlags"]] = float(st.rt_flags)
+        d[ix["RtFlags"]] = float(st.rt_flags & 0x0F)
+        d[ix["RxE2EState"]] = float(rx.worst_e2e_state())
         d[ix["TickCount"]] = float(st.ticks % 4294967296)
         d[ix["OverrunCount"]] = float(st.overruns)
         d[ix["LatenessMax"]] = min(st.lateness_max_s, 0.065535)

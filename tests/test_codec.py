@@ -10,10 +10,9 @@ import cantools
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from brdct_common.codec import (Codebook, CodecLayoutError, DECODE_BAD_LENGTH, DECODE_CRC_ERROR,
+from brdct_common.codec import (e2e_seal, Codebook, CodecLayoutError, DECODE_BAD_LENGTH, DECODE_CRC_ERROR,
                                 DECODE_OK, DECODE_OUT_OF_RANGE, MessageCodec)
 from brdct_common.dbc import load_database, message_timing
-from brdct_common.e2e import e2e_crc
 
 DB = load_database()
 TX = {n: Codebook(DB, n) for n in ("TCU", "BENCH")}
@@ -54,7 +53,7 @@ def test_encode_matches_cantools_decode_within_half_lsb(name, data):
             continue
         assert abs(decoded[s.name] - values[s.name]) <= s.scale / 2 * (1 + 1e-9) + 1e-12, s.name
     if codec.e2e:
-        assert decoded["Crc"] == e2e_crc(message.frame_id, msg.data, message.length)
+        assert decoded["Crc"] == codec.e2e_profile.reference_crc(msg.data)
         assert decoded["Counter"] == codec.tx_counter
     assert codec.clamp_count == 0 and codec.nonfinite_count == 0
 
@@ -71,7 +70,7 @@ def test_decode_matches_cantools_encode(name, data):
         values["Counter"] = data.draw(st.integers(0, 14))
     frame = bytearray(message.encode(values, strict=True, padding=False))
     if timing.e2e:
-        frame[0] = e2e_crc(message.frame_id, frame, len(frame))
+        e2e_seal(message, frame)
     expected = message.decode(bytes(frame), decode_choices=False)
     codec = LOGGER[name]
     assert codec.decode(frame, len(frame)) == DECODE_OK
@@ -100,7 +99,7 @@ def test_generated_code_matches_generic_reference(name, data):
         (ref.clamp_count, ref.nonfinite_count, ref.last_bad_signal, ref.tx_counter)
     frame = bytearray(data.draw(st.binary(min_size=message.length, max_size=message.length)))
     if fast.e2e:
-        frame[0] = e2e_crc(message.frame_id, frame, len(frame))
+        e2e_seal(message, frame)
     assert fast.validate(frame, len(frame)) == MessageCodec.validate(ref, frame, len(frame))
     assert fast._scratch == ref._scratch and fast.last_bad_signal == ref.last_bad_signal
     assert fast.counter == ref.counter
@@ -162,15 +161,20 @@ def test_rejected_frames_keep_previous_values():
     assert rx.decode(bad_crc, len(bad_crc)) == DECODE_CRC_ERROR
     out = bytearray(good)
     out[20:22] = (32600).to_bytes(2, "little", signed=True)  # 652 rad/s > 650
-    out[0] = e2e_crc(tx.frame_id, out, len(out))
+    e2e_seal(DB.get_message_by_name("BENCH_SENSORS"), out)
     assert rx.decode(out, len(out)) == DECODE_OUT_OF_RANGE
     assert rx.last_bad_signal == i_speed
-    counter15 = bytearray(good)
-    counter15[1] |= 0x0F
-    counter15[0] = e2e_crc(tx.frame_id, counter15, len(counter15))
-    assert rx.decode(counter15, len(counter15)) == DECODE_OUT_OF_RANGE
-    assert rx.last_bad_signal == rx.index("Counter")
     assert rx.values == before
+    # Profile 11 counter 15 (never sent) is out of range although its CRC is right
+    cmd_tx, cmd_rx = TX["TCU"]["TCU_ACTUATOR_CMD"], TX["BENCH"]["TCU_ACTUATOR_CMD"]
+    counter15 = bytearray(cmd_tx.encode().data)
+    assert cmd_rx.decode(counter15, len(counter15)) == DECODE_OK
+    before = list(cmd_rx.values)
+    counter15[1] |= 0x0F
+    e2e_seal(DB.get_message_by_name("TCU_ACTUATOR_CMD"), counter15)
+    assert cmd_rx.decode(counter15, len(counter15)) == DECODE_OUT_OF_RANGE
+    assert cmd_rx.last_bad_signal == cmd_rx.index("Counter")
+    assert cmd_rx.values == before
 
 
 def test_layout_rule_errors_name_message_and_signal():

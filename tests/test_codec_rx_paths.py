@@ -16,9 +16,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import brdct_common.codec as codec_mod
-from brdct_common.codec import DECODE_OK, MessageCodec
+from brdct_common.codec import DECODE_OK, MessageCodec, e2e_seal
 from brdct_common.dbc import load_database
-from brdct_common.e2e import e2e_crc
 
 DB = load_database()
 
@@ -71,7 +70,7 @@ def test_view_and_fallback_paths_match_the_generic_reference(k, data):
     L = message.length
     frame = bytearray(data.draw(st.binary(min_size=L, max_size=L)))
     if ref.e2e:
-        frame[0] = e2e_crc(message.frame_id, frame, L)
+        e2e_seal(message, frame)
     extra = data.draw(st.binary(max_size=8))
     for payload in (frame, bytes(frame), frame + extra):
         for c in (views, fallback):

@@ -68,10 +68,24 @@ def test_e2e_layout_layout_rule_and_receivers_are_reported(tmp_path):
                      'SG_ RxLost : 128|16@1+ (1,0) [0|65535] "frame" Vector__XXX'))
     problems = lint_database(_load_text(tmp_path, text))
     joined = "\n".join(problems)
-    assert "message TCU_GEAR_CMD: E2E message needs unsigned Counter at bits 8..11" in joined
+    assert "message TCU_GEAR_CMD: Profile11 needs unsigned Counter at bits 8..11" in joined
     assert ("message TCU_STATUS signal FaultCode: start bit 28 length 8 is neither byte-aligned"
             in joined)
     assert "message TCU_DIAG signal RxLost: no receivers" in joined
+
+
+def test_e2e_profile_length_data_id_and_state_machine_are_checked(tmp_path):
+    """Profile 11 on a 48-byte frame, a data ID used twice and an E2E_SM
+    whose MinOkStateValid exceeds MinOkStateInit are each reported by name."""
+    text = (REAL_TEXT
+            .replace('BA_ "BrdctE2E" BO_ 272 2;', 'BA_ "BrdctE2E" BO_ 272 1;')
+            .replace('BA_ "BrdctE2EDataId" BO_ 288 288;', 'BA_ "BrdctE2EDataId" BO_ 288 256;')
+            .replace('BA_ "BrdctE2EDataId" BO_ 544 544;',
+                     'BA_ "BrdctE2EDataId" BO_ 544 544;\nBA_ "BrdctE2EMinOkStateValid" BO_ 544 3;'))
+    joined = "\n".join(lint_database(_load_text(tmp_path, text)))
+    assert "message BENCH_SENSORS: Profile11 carries at most 30 bytes, frame has 48" in joined
+    assert "message TCU_STATUS: BrdctE2EDataId 0x0100 already used by TCU_ACTUATOR_CMD" in joined
+    assert "message TCU_GEAR_CMD: E2E_SM needs 1 <= BrdctE2EMinOkStateValid 3 <= BrdctE2EMinOkStateInit 1" in joined
 
 
 def test_missing_and_malformed_files_name_the_file(tmp_path):
