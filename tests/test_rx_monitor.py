@@ -1,20 +1,23 @@
-"""Receive supervision (RxMonitor): frame classification against a reference model,
-timeouts/validity, and allocation-free processing."""
+"""Receive supervision (RxMonitor): frame classification and E2E_SM validity against a
+reference model (CRC by the independent autosar-e2e package), timeouts/validity, and
+allocation-free processing."""
 
 from __future__ import annotations
 
 import gc
 import math
 import sys
-from collections import Counter
+from collections import Counter, deque
 
 import can
 import pytest
-from crccheck.crc import Crc8SaeJ1850
+import e2e.p05
+import e2e.p11
 from hypothesis import given, settings, strategies as st
 
 from brdct_common.codec import Codebook
-from brdct_common.dbc import load_database, message_timing
+from brdct_common.dbc import e2e_config, load_database, message_timing
+from brdct_common.e2e_state_machine import SM_INIT, SM_STATE_NAMES, SM_VALID
 from brdct_common.rx_monitor import COUNTER_NAMES, RxMonitor
 
 DB = load_database()
@@ -28,19 +31,73 @@ def _frame(frame_id, data, extended=False):
                        is_extended_id=extended, dlc=len(data))
 
 
+def _their_seal(message, data):
+    """CRC of ``data`` written by autosar-e2e's protect (counter left as it is)."""
+    cfg = e2e_config(message)
+    if cfg is None or len(data) != message.length:
+        return
+    if cfg.profile == "Profile11":
+        e2e.p11.e2e_p11_protect(data, cfg.data_id, increment_counter=False)
+    else:
+        e2e.p05.e2e_p05_protect(data, cfg.data_id, increment_counter=False)
+
+
+def _their_crc_ok(message, data):
+    """autosar-e2e recomputes the CRC on a copy; True if it equals the received one."""
+    copy = bytearray(data)
+    _their_seal(message, copy)
+    return copy == bytearray(data)
+
+
 class ReferenceModel:
-    """Straightforward restatement of the supervision rules (docs/can_contract.md), using
-    crccheck for the CRC and cantools for raw decoding: independent of codec/RxMonitor code."""
+    """Straightforward restatement of the supervision rules (docs/can_contract.md and the
+    AUTOSAR E2E_SM table of brdct_common.e2e_state_machine), using autosar-e2e for the CRC,
+    cantools for raw decoding and a deque window recounted every step: independent of the
+    codec/RxMonitor/E2EStateMachine code."""
 
     def __init__(self, db, node):
         self.msgs = {m.frame_id: m for m in db.messages
                      if any(node in s.receivers for s in m.signals)}
         self.timing = {i: message_timing(m) for i, m in self.msgs.items()}
+        self.cfg = {i: e2e_config(m) for i, m in self.msgs.items()}
+        self.mod = {i: (15 if c.profile == "Profile11" else 256) if c else 1 for i, c in self.cfg.items()}
+        self.fresh = {i: False for i in self.msgs}
         self.valid = {i: False for i in self.msgs}
         self.last_rx = {i: -math.inf for i in self.msgs}
-        self.counter = {i: None for i in self.msgs}
+        self.counter = {}
+        self.sm = {}
+        self.window = {}
+        for i in self.msgs:
+            self._init_check(i)
         self.per = {i: Counter() for i in self.msgs}
         self.total = Counter()
+
+    def _init_check(self, i):
+        self.counter[i] = self.mod[i] - 1
+        self.sm[i] = "NODATA"
+        if self.cfg[i]:
+            self.window[i] = deque(["NOTAVAILABLE"] * self.cfg[i].window_size, maxlen=self.cfg[i].window_size)
+
+    def _sm(self, i, status):
+        c = self.cfg[i]
+        if self.sm[i] == "NODATA":
+            if status not in ("ERROR", "NONEWDATA"):
+                self.sm[i] = "INIT"
+        else:
+            self.window[i].append(status)
+            ok = list(self.window[i]).count("OK")
+            err = list(self.window[i]).count("ERROR")
+            if self.sm[i] == "INIT":
+                if err <= c.max_error_state_init and ok >= c.min_ok_state_init:
+                    self.sm[i] = "VALID"
+                elif err > c.max_error_state_init:
+                    self.sm[i] = "INVALID"
+            elif self.sm[i] == "VALID":
+                if not (err <= c.max_error_state_valid and ok >= c.min_ok_state_valid):
+                    self.sm[i] = "INVALID"
+            elif err <= c.max_error_state_invalid and ok >= c.min_ok_state_invalid:
+                self.sm[i] = "VALID"
+        self.valid[i] = self.fresh[i] and self.sm[i] == "VALID"
 
     def _count(self, frame_id, what, n=1):
         self.total[what] += n
@@ -48,9 +105,9 @@ class ReferenceModel:
             self.per[frame_id][what] += n
 
     def _expire(self, i, now):
-        if self.valid[i] and now - self.last_rx[i] > self.timing[i].timeout_s:
-            self.valid[i] = False
-            self.counter[i] = None
+        if self.fresh[i] and now - self.last_rx[i] > self.timing[i].timeout_s:
+            self.fresh[i] = self.valid[i] = False
+            self._init_check(i)
             self._count(i, "stale")
 
     def process(self, frame_id, data, extended, now):
@@ -60,36 +117,47 @@ class ReferenceModel:
             return "unknown_id"
         self._expire(frame_id, now)
         m, t = self.msgs[frame_id], self.timing[frame_id]
+        verdict = None
         if len(data) != m.length:
             verdict = "bad_length"
-        elif t.e2e and Crc8SaeJ1850.calc(bytes([frame_id & 0xFF, frame_id >> 8]) + data[1:]) != data[0]:
+        elif t.e2e and not _their_crc_ok(m, data):
             verdict = "crc_error"
-        else:
-            raw = m.decode(bytes(data), decode_choices=False, scaling=False)
-            verdict = None
-            for s in m.signals:
-                phys = raw[s.name] * s.scale + s.offset
-                if phys < s.minimum - 1e-6 * s.scale or phys > s.maximum + 1e-6 * s.scale:
-                    verdict = "out_of_range"
-                    break
-            if verdict is None and t.e2e:
-                c = raw["Counter"]
-                last = self.counter[frame_id]
-                if last is not None:
-                    ahead = (c - last) % 15
-                    if ahead == 0:
-                        verdict = "repeated"
-                    elif ahead > 7:  # 1..7 steps behind
-                        verdict = "out_of_order"
-                    elif ahead > 1:
-                        self._count(frame_id, "lost", ahead - 1)
-                if verdict is None:
-                    self.counter[frame_id] = c
         if verdict is not None:
+            if t.e2e:
+                self._sm(frame_id, "ERROR")
             self._count(frame_id, verdict)
             return verdict
-        self.valid[frame_id] = True
-        self.last_rx[frame_id] = now
+        raw = m.decode(bytes(data), decode_choices=False, scaling=False)
+        for s in m.signals:
+            phys = raw[s.name] * s.scale + s.offset
+            if phys < s.minimum - 1e-6 * s.scale or phys > s.maximum + 1e-6 * s.scale:
+                self._count(frame_id, "out_of_range")
+                return "out_of_range"
+        if t.e2e:
+            c = raw["Counter"]
+            delta = (c - self.counter[frame_id]) % self.mod[frame_id]
+            self.counter[frame_id] = c
+            if self.sm[frame_id] == "NODATA":
+                status = "OK"
+            elif delta == 0:
+                status = "REPEATED"
+            elif delta <= self.cfg[frame_id].max_delta_counter:
+                status = "OK"
+                if delta > 1:
+                    self._count(frame_id, "lost", delta - 1)
+            else:
+                status = "WRONGSEQUENCE"
+            if status == "OK":
+                self.fresh[frame_id] = True
+                self.last_rx[frame_id] = now
+            self._sm(frame_id, status)
+            if status != "OK":
+                verdict = "repeated" if status == "REPEATED" else "out_of_order"
+                self._count(frame_id, verdict)
+                return verdict
+        else:
+            self.fresh[frame_id] = self.valid[frame_id] = True
+            self.last_rx[frame_id] = now
         self._count(frame_id, "accepted")
         return "accepted"
 
@@ -113,7 +181,8 @@ event = st.one_of(
                         st.integers(0, 64)).flatmap(lambda n: st.binary(min_size=n, max_size=n)),
               st.booleans(), st.booleans()),
     st.tuples(st.just("poke"), st.sampled_from(RX_NAMES), st.integers(1, 47), st.integers(0, 255)),
-    st.tuples(st.just("poke"), st.sampled_from(RX_NAMES), st.just(1), st.just(0x0F)),  # counter 15
+    st.tuples(st.just("poke"), st.sampled_from(RX_NAMES), st.just(1), st.just(0x0F)),  # P11 counter 15
+    st.tuples(st.just("poke"), st.sampled_from(RX_NAMES), st.just(2), st.integers(0, 255)),  # P05 counter
     st.tuples(st.just("poke"), st.sampled_from(RX_NAMES), st.sampled_from([5, 21, 37]),
               st.just(0x7F)),  # high byte of a 16-bit signal -> beyond its DBC range
     st.tuples(st.just("burst"), st.sampled_from(RX_NAMES), st.integers(2, 6)),
@@ -128,16 +197,14 @@ def test_random_traffic_matches_reference_model(events):
     """Random ids (incl. unknown and extended), lengths 0..64, random payloads, bursts,
     duplicates, replays, skipped counters, wrong CRCs and time gaps: every frame lands in
     exactly the counter the reference model predicts, 'lost' and 'stale' agree, validity
-    flags agree after every step, and accepted frames publish cantools' decoded values."""
+    (fresh and E2E_SM VALID) and the E2E_SM state agree after every step, and accepted frames
+    publish cantools' decoded values."""
     sender = Codebook(DB, "BENCH")
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     model = ReferenceModel(DB, "TCU")
     history = {name: [] for name in RX_NAMES}
     now = 0.0
     frames = 0
-
-    def data_id(name):
-        return sender[name].frame_id
 
     def fresh(name):
         data = bytes(sender[name].encode().data)
@@ -174,8 +241,8 @@ def test_random_traffic_matches_reference_model(events):
         elif kind == "random":
             _, frame_id, payload, fix_crc, extended = ev
             data = bytearray(payload)
-            if fix_crc and data:
-                data[0] = Crc8SaeJ1850.calc(bytes([frame_id & 0xFF, frame_id >> 8]) + data[1:])
+            if fix_crc and frame_id in KNOWN_IDS:
+                _their_seal(DB.get_message_by_frame_id(frame_id), data)
             feed(frame_id, data, extended and frame_id in KNOWN_IDS)
         elif kind == "poke":
             # a fresh frame with one byte overwritten and a valid CRC: out-of-range signals,
@@ -183,7 +250,7 @@ def test_random_traffic_matches_reference_model(events):
             data = bytearray(fresh(ev[1]))
             if ev[2] < len(data):
                 data[ev[2]] = ev[3]
-            data[0] = Crc8SaeJ1850.calc(bytes([data_id(ev[1]) & 0xFF, data_id(ev[1]) >> 8]) + data[1:])
+            _their_seal(DB.get_message_by_name(ev[1]), data)
             feed(sender[ev[1]].frame_id, data)
         elif kind == "burst":
             for _ in range(ev[2]):
@@ -195,6 +262,8 @@ def test_random_traffic_matches_reference_model(events):
             assert monitor.check_timeouts(now) == model.check_timeouts(now)
         for state in monitor.states:
             assert state.valid == model.valid[state.codec.frame_id], state.name
+            if state.sm is not None:
+                assert SM_STATE_NAMES[state.sm.state] == model.sm[state.codec.frame_id], state.name
 
     for state in monitor.states:
         per = model.per[state.codec.frame_id]
@@ -211,9 +280,11 @@ def _sensor_sequence():
 
 
 def test_validity_timeout_and_recovery():
-    """BENCH_SENSORS is invalid before its first frame, valid while frames arrive every
-    0.5 ms, invalid (one stale event) once more than 1.5 ms pass, and valid again after a
-    fresh frame, which re-synchronises the counter without counting lost frames."""
+    """BENCH_SENSORS (Profile 5) is invalid before its first frame; the first frame takes its
+    E2E_SM from NODATA to INIT, the second (MinOkStateInit = 1 OK) to VALID; it stays valid
+    while frames arrive every 0.5 ms, is invalid (one stale event) once more than 1.5 ms pass,
+    and after the timeout the check starts over: the next frame (any counter) is the
+    synchronisation frame (INIT, no lost counted), the one after makes it valid again."""
     sender, frames = _sensor_sequence()
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     i = monitor.index("BENCH_SENSORS")
@@ -221,9 +292,11 @@ def test_validity_timeout_and_recovery():
     state = monitor.states[i]
     assert not state.valid and not monitor.all_valid(sensors_only)
     assert monitor.check_timeouts(0.0) == len(monitor.states)
-    for k in range(5):
+    assert monitor.process(_frame(sender.frame_id, frames[0]), 0.0) is not None
+    assert state.sm.state == SM_INIT and not state.valid
+    for k in range(1, 5):
         assert monitor.process(_frame(sender.frame_id, frames[k]), k * 5e-4) is not None
-    assert monitor.all_valid(sensors_only)
+    assert state.sm.state == SM_VALID and monitor.all_valid(sensors_only)
     assert monitor.check_timeouts(4 * 5e-4 + 1.5e-3) == len(monitor.states) - 1  # exactly 1.5 ms
     assert state.valid and state.stale == 0
     assert monitor.check_timeouts(4 * 5e-4 + 1.6e-3) == len(monitor.states)
@@ -231,19 +304,23 @@ def test_validity_timeout_and_recovery():
     monitor.check_timeouts(0.1)
     assert state.stale == 1  # one event per timeout, not per check
     assert monitor.process(_frame(sender.frame_id, frames[20]), 0.1) is not None
+    assert state.sm.state == SM_INIT and not state.valid and state.lost == 0
+    assert monitor.process(_frame(sender.frame_id, frames[21]), 0.1005) is not None
     assert state.valid and state.lost == 0 and monitor.all_valid(sensors_only)
 
 
 def test_counter_gap_repeat_and_out_of_order():
-    """Counter 0,1,4 adds 2 lost (frame accepted); repeating 4 is discarded as repeated;
-    counter 2 (2 behind) is discarded as out_of_order; 5 is accepted again."""
+    """Counter 0,1,4 adds 2 lost (frame accepted); repeating 4 is discarded as REPEATED;
+    counter 2 (2 behind: WRONGSEQUENCE) is discarded as out_of_order and, as the profile check
+    does, becomes the reference counter, so 5 is accepted with 2 more lost."""
     sender, frames = _sensor_sequence()
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     state = monitor.state("BENCH_SENSORS")
     accepted = [monitor.process(_frame(sender.frame_id, frames[k]), 1e-4 * n) is not None
                 for n, k in enumerate([0, 1, 4, 4, 2, 5])]
     assert accepted == [True, True, True, False, False, True]
-    assert (state.lost, state.repeated, state.out_of_order, state.accepted) == (2, 1, 1, 4)
+    assert (state.lost, state.repeated, state.out_of_order, state.accepted) == (4, 1, 1, 4)
+    assert state.valid
     assert monitor.process(_frame(0x100, bytes(16)), 1e-3) is None  # TCU's own frame id
     assert monitor.unknown_id == 1 and state.accepted == 4
     no_lockstep = RxMonitor(Codebook(DB, "TCU"), "TCU", include_lockstep=False)
@@ -252,17 +329,20 @@ def test_counter_gap_repeat_and_out_of_order():
 
 
 def test_counter_window_boundaries():
-    """A jump of 7 counter steps is accepted with 6 lost frames; a jump of 8 (= 7 behind,
-    mod 15) is discarded as out_of_order; wrap-around 14 -> 0 is a normal step."""
-    sender, frames = _sensor_sequence()  # counters 0..14, 0..14
+    """Profile 11 (BENCH_DRIVER_REQUEST, MaxDeltaCounter 7): a jump of 7 counter steps is OK
+    with 6 lost frames; a jump of 8 (mod 15) is WRONGSEQUENCE (discarded, new reference);
+    wrap-around 14 -> 0 is a normal step."""
+    sender = Codebook(DB, "BENCH")["BENCH_DRIVER_REQUEST"]
+    frames = [bytes(sender.encode().data) for _ in range(30)]   # counters 0..14, 0..14
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
-    state = monitor.state("BENCH_SENSORS")
-    ok = [monitor.process(_frame(sender.frame_id, frames[k]), 1e-4 * n) is not None
-          for n, k in enumerate([0, 7, 15, 14, 15, 16])]
-    # 0 -> 7: +7 accepted (6 lost); 7 -> 15 (counter 0): +8 = 7 behind -> out_of_order;
-    # 7 -> 14: +7 accepted (6 lost); 14 -> 0: wrap, +1; 0 -> 1: +1
-    assert ok == [True, True, False, True, True, True]
-    assert (state.lost, state.out_of_order, state.accepted) == (12, 1, 5)
+    state = monitor.state("BENCH_DRIVER_REQUEST")
+    ok = [monitor.process(_frame(sender.frame_id, frames[k]), 1e-3 * n) is not None
+          for n, k in enumerate([0, 7, 15, 16, 14, 15, 16])]
+    # 0 sync; 0 -> 7: +7 OK (6 lost); 7 -> 0: +8 WRONGSEQUENCE; 0 -> 1: +1;
+    # 1 -> 14: +13 WRONGSEQUENCE; 14 -> 0: wrap, +1; 0 -> 1: +1
+    assert ok == [True, True, False, True, False, True, True]
+    assert (state.lost, state.out_of_order, state.accepted) == (6, 2, 5)
+    assert state.valid
 
 
 def test_process_allocation_free():
@@ -272,7 +352,7 @@ def test_process_allocation_free():
     bench = Codebook(DB, "BENCH")
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     cycle = []
-    for k in range(15):  # one full counter period, so the sequence repeats seamlessly
+    for k in range(3840):  # lcm(15, 256): both counters' periods, the sequence repeats seamlessly
         sensors = bench["BENCH_SENSORS"].encode()
         cycle.append(_frame(sensors.arbitration_id, sensors.data))
         driver = bench["BENCH_DRIVER_REQUEST"].encode()
@@ -280,9 +360,9 @@ def test_process_allocation_free():
         tick = bench["LOCKSTEP_PLANT_TICK"]
         tick.values[0] = float(k)
         cycle.append(_frame(0x10, tick.encode().data))
-        if k == 3:
+        if k % 15 == 3:
             cycle.append(_frame(sensors.arbitration_id, sensors.data))  # duplicate
-        if k == 7:
+        if k % 15 == 7:
             bad = bytearray(sensors.data)
             bad[0] ^= 1
             cycle.append(_frame(sensors.arbitration_id, bad))
@@ -312,26 +392,26 @@ def test_process_allocation_free():
         collections.append(phase)
 
     gc.collect()
-    # Warm-up of 260 cycles: every counter passes 256 first, so that the measurement does not
+    # Warm-up of two cycles: every counter passes 256 first, so that the measurement does not
     # see the one-off allocation of an int leaving CPython's small-int cache (one block per
     # counter, bounded, not a per-frame allocation).
-    for _ in range(n_cycle * 260):
+    for _ in range(2 * n_cycle):
         one_frame()
     gc.callbacks.append(on_gc)
     try:
-        loop = range(n_cycle * 250)
+        loop = range(n_cycle)
         before = sys.getallocatedblocks()
         for _ in loop:
             one_frame()
         after = sys.getallocatedblocks()
     finally:
         gc.callbacks.remove(on_gc)
-    assert n_cycle * 250 >= 10_000
+    assert n_cycle >= 10_000
     assert after - before <= 2, f"{after - before} blocks leaked"
     assert collections == []
-    cycles = 510
-    assert monitor.repeated == cycles and monitor.crc_error == cycles
-    assert monitor.unknown_id == cycles and monitor.bad_length == cycles
+    events = 3 * 256    # per event kind: 256 per cycle, 3 cycles
+    assert monitor.repeated == events and monitor.crc_error == events
+    assert monitor.unknown_id == events and monitor.bad_length == events
     assert monitor.lost == 0 and monitor.out_of_order == 0 and monitor.stale == 0
-    assert monitor.accepted == cycles * 45
+    assert monitor.accepted == 3 * 3 * 3840
     assert monitor.all_valid(indices)
