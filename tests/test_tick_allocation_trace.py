@@ -249,3 +249,42 @@ def test_checker_reports_a_temporary_that_net_growth_misses():
     for k in range(5):
         chk.check(ns["step"], float(k))
     assert {(v.lineno, v.kind) for v in chk.violations.values()} == {(3, "BUILD_LIST"), (3, "new list")}
+
+
+def test_e2e_failure_paths_create_nothing():
+    """The receive supervision's E2E paths (CRC error, bad length, REPEATED, WRONGSEQUENCE,
+    sender restart, E2E_SM INVALID and back, timeout with E2E_SM reset) and the TCU_DIAG
+    aggregate, traced opcode by opcode: no list/dict/tuple/str/bound method in scope."""
+    import can
+    from brdct_common.codec import Codebook
+    from brdct_common.dbc import load_database
+    from brdct_common.rx_monitor import RxMonitor
+
+    db = load_database()
+    tx = Codebook(db, "BENCH")
+    rx_cb = Codebook(db, "TCU")
+    register_codec_sources(rx_cb)
+    monitor = RxMonitor(rx_cb, "TCU")
+    msgs = []
+    for name in ("BENCH_SENSORS", "BENCH_DRIVER_REQUEST"):
+        c = tx[name]
+        good = [bytes(c.encode().data) for _ in range(12)]
+        bad = bytearray(good[5])
+        bad[-1] ^= 1
+        c.tx_counter = -1                                       # sender restart
+        restart = [bytes(c.encode().data) for _ in range(3)]
+        seq = good[:4] + [good[3], good[1], bytes(bad), good[4][:-1]] + good[4:] + restart
+        seq += [bytes(bad)] * 6 + good[6:]                     # E2E_SM INVALID, then frames again
+        msgs += [can.Message(arbitration_id=c.frame_id, data=d, is_fd=True, is_extended_id=False,
+                             dlc=len(d)) for d in seq]
+    chk = TickAllocationChecker()
+    now = 0.0
+    for msg in msgs:
+        now += 1e-4
+        chk.check(monitor.process, msg, now, full=True)
+        chk.check(monitor.check_timeouts, now, full=True)
+    chk.check(monitor.check_timeouts, now + 1.0, full=True)     # timeouts: E2E_SM reset
+    chk.check(monitor.worst_e2e_state, full=True)
+    assert monitor.crc_error >= 12 and monitor.repeated >= 2 and monitor.out_of_order >= 2
+    assert monitor.bad_length >= 2 and monitor.stale >= 2
+    chk.assert_clean()
