@@ -1,8 +1,8 @@
 """A short bench run (plant and firmware in one process, lockstep, python-can virtual bus): a
 third node on the same bus records every frame, and EVERY recorded E2E frame is checked with
 the independent ``autosar-e2e`` package (Profile 11 / Profile 5 with the DBC's data IDs);
-the counters of each message advance by exactly one (mod the profile's counter range) and
-both receivers report no E2E errors."""
+the counters of each message advance by exactly one (mod the profile's counter range), both
+receivers report no E2E errors, and TCU_DIAG carries the E2E_SM state."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import e2e.p05
 import e2e.p11
 
 from brdct_common.dbc import e2e_config, load_database, message_timing
-from brdct_common.e2e_state_machine import SM_VALID
+from brdct_common.e2e_state_machine import SM_INIT, SM_NODATA, SM_VALID
 from tools.run.inprocess import InProcessBench
 
 TICKS = 1500        # 0.75 s simulated: start-up, 10 ms and 100 ms frames several times
@@ -58,6 +58,12 @@ def test_every_bench_frame_passes_autosar_e2e(tmp_path):
             assert counter == (last_counter[frame_id] + 1) % modulus, message.name
         last_counter[frame_id] = counter
         checked[message.name] = checked.get(message.name, 0) + 1
+    # TCU_DIAG.RxE2EState: the worst E2E_SM state of the TCU's inputs, NODATA/INIT while the
+    # 100 ms BENCH_SCENARIO_CTRL has been seen once only, VALID at the end of the run
+    diag = by_id[db.get_message_by_name("TCU_DIAG").frame_id]
+    states = [diag.decode(bytes(d), decode_choices=False)["RxE2EState"] for i, d in frames
+              if i == diag.frame_id]
+    assert states[0] in (SM_NODATA, SM_INIT) and states[-1] == SM_VALID, states
     # every E2E message of the DBC was on the bus (the 100 ms one at least 7 times)
     assert set(checked) == {m.name for m in db.messages if cfg[m.frame_id] is not None}
     assert checked["BENCH_SENSORS"] >= TICKS - 1 and checked["TCU_ACTUATOR_CMD"] >= TICKS - 2
