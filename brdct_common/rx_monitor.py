@@ -15,19 +15,25 @@ counter                   condition                                      E2E sta
                           (e.g. a Profile 11 counter 15)
 ``repeated``              counter delta 0 (same counter as the last)      REPEATED       dropped
 ``out_of_order``          counter delta > BrdctE2EMaxDeltaCounter         WRONGSEQUENCE  dropped
-                          (behind, or a jump too large to trust)
-``lost``                  delta 2..MaxDeltaCounter: adds delta - 1        OK             accepted
+                          (behind, or a jump too large to trust), or
+                          not newer than the last committed frame      (any)          dropped
+``lost``                  2..MaxDeltaCounter ahead of the last committed  OK             accepted
+                          frame: adds the distance - 1
 (accepted)                delta 1                                         OK             accepted
 ========================  ============================================  =============  ========
 
 delta = (counter - last counter) mod the profile's counter modulus (15 for Profile 11, 256 for
 Profile 5).  As the AUTOSAR profiles' check does, the last counter is updated by *every* frame
-with a correct CRC, dropped ones included: a sender that restarts its counter (4 -> 0) costs
-the one frame whose counter cannot be told from a delayed old one (WRONGSEQUENCE), and the
-next frame is in sequence again (OK) - no timeout, no state change.  The first frame after
-start or after a timeout has nothing it could be out of order with: it is accepted as the
-synchronisation frame whatever its counter (not counted; the state machine goes NODATA ->
-INIT), as the profiles' check state starts over (CheckInit) and the E2E_SM is re-initialised
+with a correct CRC, dropped ones included; the status goes into the E2E_SM.  Data freshness
+is a second, separate condition: a frame is committed only if its counter is 1..MaxDeltaCounter
+ahead of the last *committed* frame (lost += that distance - 1), so a delayed frame never
+overwrites newer data even when it is in sequence with another delayed one (counted
+``out_of_order``; ``repeated`` when it equals the committed counter).  A WRONGSEQUENCE frame
+with counter 0 is a sender restart (the protect side starts at 0): committed, the new
+sequence continues from it, no frame is lost.  The first frame after start or after a
+timeout has nothing it could be out of order with: it is accepted as the synchronisation
+frame whatever its counter (not counted; the state machine goes NODATA -> INIT), as the
+profiles' check state starts over (CheckInit) and the E2E_SM is re-initialised
 (E2E_SMCheckInit) at every timeout.
 
 A message is **valid** (usable by the application) while its E2E_SM is VALID and its last
@@ -64,7 +70,8 @@ class RxState:
     """
 
     __slots__ = ("codec", "index", "name", "timeout_s", "e2e", "valid", "fresh", "last_rx_s",
-                 "last_counter", "counter_modulus", "max_delta_counter", "sm", "last_status",
+                 "last_counter", "accepted_counter", "counter_modulus", "max_delta_counter", "sm",
+                 "last_status",
                  "accepted") + COUNTER_NAMES
 
     def __init__(self, codec: MessageCodec, index: int):
@@ -85,6 +92,8 @@ class RxState:
         self.sm = E2EStateMachine(cfg) if cfg is not None else None
         #: profile check state (CheckInit: counter = modulus - 1, so counter 0 is delta 1)
         self.last_counter = self.counter_modulus - 1
+        #: counter of the last accepted (committed) frame, -1 before / after a timeout
+        self.accepted_counter = -1
         #: E2E profile check status of the last frame (P_* code, -1 before any)
         self.last_status = -1
         self.accepted = 0
@@ -173,7 +182,8 @@ class RxMonitor:
             return None
         if sm is not None:
             counter = codec.counter
-            delta = (counter - state.last_counter) % state.counter_modulus
+            mod = state.counter_modulus
+            delta = (counter - state.last_counter) % mod
             state.last_counter = counter      # every CRC-correct frame (profile check)
             if sm.state == SM_NODATA:
                 status = P_OK                 # synchronisation frame (see module docstring)
@@ -181,15 +191,23 @@ class RxMonitor:
                 status = P_REPEATED
             elif delta <= state.max_delta_counter:
                 status = P_OK
-                if delta > 1:
-                    state.lost += delta - 1
-                    self.lost += delta - 1
             else:
                 status = P_WRONGSEQUENCE
             state.last_status = status
             sm_state = sm.check(status)
-            if status != P_OK:
-                if status == P_REPEATED:
+            # Data freshness (not part of the profile status): commit only a frame newer than
+            # the last committed one, so a delayed frame never overwrites newer data.
+            acc = state.accepted_counter
+            if acc < 0:
+                ahead = 1                     # nothing committed since start / the timeout
+            else:
+                ahead = (counter - acc) % mod
+                if ahead > state.max_delta_counter:
+                    ahead = 0
+            if ahead == 0 and status == P_WRONGSEQUENCE and counter == 0:
+                ahead = 1                     # sender restart: counters start over at 0
+            if ahead == 0 or status == P_REPEATED:
+                if status == P_REPEATED or (acc >= 0 and counter == acc):
                     state.repeated += 1
                     self.repeated += 1
                 else:
@@ -197,6 +215,10 @@ class RxMonitor:
                     self.out_of_order += 1
                 state.valid = sm_state == SM_VALID and state.fresh
                 return None
+            if ahead > 1:
+                state.lost += ahead - 1
+                self.lost += ahead - 1
+            state.accepted_counter = counter
             codec.commit()
             state.last_rx_s = now_s
             state.fresh = True
@@ -217,6 +239,7 @@ class RxMonitor:
         self.stale += 1
         if state.sm is not None:      # the check starts over: CheckInit + E2E_SMCheckInit
             state.last_counter = state.counter_modulus - 1
+            state.accepted_counter = -1
             state.sm.reset()
 
     def check_timeouts(self, now_s: float) -> int:

@@ -118,11 +118,11 @@ def _feed(monitor, codec_tx, k, now, corrupt=False):
 
 @pytest.mark.parametrize("name", ["BENCH_SENSORS", "BENCH_DRIVER_REQUEST"])
 def test_sender_restart_resynchronises(name):
-    """A sender restarting its counter (… 3, 4, then 0, 1, 2 …, e.g. a plant process restart)
-    resynchronises: the restart frame is WRONGSEQUENCE (its counter cannot be told from a
-    delayed frame: discarded, counted out_of_order, and it becomes the reference counter);
-    every following frame is accepted, the message never goes stale and its E2E_SM stays VALID.
-    The previous supervision dropped 0..3 as 'behind' and went stale."""
+    """A sender restarting its counter (… 3, 4, then 0, 1, 2 …): the restart frame is
+    WRONGSEQUENCE for the profile check (not counted as an error by the E2E_SM) and, as its
+    counter is the senders' initial 0, accepted as the start of the new sequence; no valid
+    frame is lost, the message never goes stale and its E2E_SM stays VALID.  The previous
+    supervision dropped 0..3 as 'behind' and went stale."""
     tx = Codebook(DB, "BENCH")[name]
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     state = monitor.state(name)
@@ -136,11 +136,12 @@ def test_sender_restart_resynchronises(name):
     for k in range(30):
         results.append(_feed(monitor, tx, k, now) is not None)
         monitor.check_timeouts(now)
-        assert state.valid or k == 0, k
+        assert state.valid, k
         assert state.sm.state == SM_VALID
         now += period
-    assert results == [False] + [True] * 29
-    assert (state.out_of_order, state.stale, state.lost, state.repeated) == (1, 0, 0, 0)
+    assert results == [True] * 30
+    assert (state.out_of_order, state.stale, state.lost, state.repeated) == (0, 0, 0, 0)
+    assert state.accepted == 35
 
 
 def test_sporadic_corruption_is_tolerated_persistent_is_not():

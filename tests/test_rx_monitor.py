@@ -65,6 +65,7 @@ class ReferenceModel:
         self.valid = {i: False for i in self.msgs}
         self.last_rx = {i: -math.inf for i in self.msgs}
         self.counter = {}
+        self.accepted_counter = {}
         self.sm = {}
         self.window = {}
         for i in self.msgs:
@@ -74,6 +75,7 @@ class ReferenceModel:
 
     def _init_check(self, i):
         self.counter[i] = self.mod[i] - 1
+        self.accepted_counter.pop(i, None)
         self.sm[i] = "NODATA"
         if self.cfg[i]:
             self.window[i] = deque(["NOTAVAILABLE"] * self.cfg[i].window_size, maxlen=self.cfg[i].window_size)
@@ -135,7 +137,8 @@ class ReferenceModel:
                 return "out_of_range"
         if t.e2e:
             c = raw["Counter"]
-            delta = (c - self.counter[frame_id]) % self.mod[frame_id]
+            mod = self.mod[frame_id]
+            delta = (c - self.counter[frame_id]) % mod
             self.counter[frame_id] = c
             if self.sm[frame_id] == "NODATA":
                 status = "OK"
@@ -143,18 +146,28 @@ class ReferenceModel:
                 status = "REPEATED"
             elif delta <= self.cfg[frame_id].max_delta_counter:
                 status = "OK"
-                if delta > 1:
-                    self._count(frame_id, "lost", delta - 1)
             else:
                 status = "WRONGSEQUENCE"
-            if status == "OK":
+            acc = self.accepted_counter.get(frame_id)
+            if acc is None:
+                newer = True
+                ahead = 1
+            else:
+                ahead = (c - acc) % mod
+                newer = 1 <= ahead <= self.cfg[frame_id].max_delta_counter
+                if not newer and status == "WRONGSEQUENCE" and c == 0:   # sender restart
+                    newer, ahead = True, 1
+            if status != "REPEATED" and newer:
                 self.fresh[frame_id] = True
                 self.last_rx[frame_id] = now
             self._sm(frame_id, status)
-            if status != "OK":
-                verdict = "repeated" if status == "REPEATED" else "out_of_order"
+            if status == "REPEATED" or not newer:
+                verdict = "repeated" if status == "REPEATED" or c == acc else "out_of_order"
                 self._count(frame_id, verdict)
                 return verdict
+            if ahead > 1:
+                self._count(frame_id, "lost", ahead - 1)
+            self.accepted_counter[frame_id] = c
         else:
             self.fresh[frame_id] = self.valid[frame_id] = True
             self.last_rx[frame_id] = now
@@ -311,15 +324,16 @@ def test_validity_timeout_and_recovery():
 
 def test_counter_gap_repeat_and_out_of_order():
     """Counter 0,1,4 adds 2 lost (frame accepted); repeating 4 is discarded as REPEATED;
-    counter 2 (2 behind: WRONGSEQUENCE) is discarded as out_of_order and, as the profile check
-    does, becomes the reference counter, so 5 is accepted with 2 more lost."""
+    counter 2 (2 behind: WRONGSEQUENCE) is discarded as out_of_order; 3 after it is in
+    sequence for the profile check (OK) but older than the committed 4: discarded as
+    out_of_order, never overwriting newer data; 5 is accepted without lost frames."""
     sender, frames = _sensor_sequence()
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     state = monitor.state("BENCH_SENSORS")
     accepted = [monitor.process(_frame(sender.frame_id, frames[k]), 1e-4 * n) is not None
-                for n, k in enumerate([0, 1, 4, 4, 2, 5])]
-    assert accepted == [True, True, True, False, False, True]
-    assert (state.lost, state.repeated, state.out_of_order, state.accepted) == (4, 1, 1, 4)
+                for n, k in enumerate([0, 1, 4, 4, 2, 3, 5])]
+    assert accepted == [True, True, True, False, False, False, True]
+    assert (state.lost, state.repeated, state.out_of_order, state.accepted) == (2, 1, 2, 4)
     assert state.valid
     assert monitor.process(_frame(0x100, bytes(16)), 1e-3) is None  # TCU's own frame id
     assert monitor.unknown_id == 1 and state.accepted == 4
@@ -330,18 +344,19 @@ def test_counter_gap_repeat_and_out_of_order():
 
 def test_counter_window_boundaries():
     """Profile 11 (BENCH_DRIVER_REQUEST, MaxDeltaCounter 7): a jump of 7 counter steps is OK
-    with 6 lost frames; a jump of 8 (mod 15) is WRONGSEQUENCE (discarded, new reference);
-    wrap-around 14 -> 0 is a normal step."""
+    with 6 lost frames; a jump of 8 (mod 15) is WRONGSEQUENCE and discarded; wrap-around
+    14 -> 0 is a normal step."""
     sender = Codebook(DB, "BENCH")["BENCH_DRIVER_REQUEST"]
     frames = [bytes(sender.encode().data) for _ in range(30)]   # counters 0..14, 0..14
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     state = monitor.state("BENCH_DRIVER_REQUEST")
     ok = [monitor.process(_frame(sender.frame_id, frames[k]), 1e-3 * n) is not None
-          for n, k in enumerate([0, 7, 15, 16, 14, 15, 16])]
-    # 0 sync; 0 -> 7: +7 OK (6 lost); 7 -> 0: +8 WRONGSEQUENCE; 0 -> 1: +1;
-    # 1 -> 14: +13 WRONGSEQUENCE; 14 -> 0: wrap, +1; 0 -> 1: +1
-    assert ok == [True, True, False, True, False, True, True]
-    assert (state.lost, state.out_of_order, state.accepted) == (6, 2, 5)
+          for n, k in enumerate([1, 8, 16, 13, 14, 15, 16])]
+    # 1 sync; 1 -> 8: +7 OK (6 lost); 8 -> 1: +8 WRONGSEQUENCE (discarded, the check's new
+    # reference); 13: WRONGSEQUENCE for the check (1 -> 13 is +12) but 5 ahead of the
+    # committed 8: newer data, accepted with 4 lost; 14: +1; 14 -> 0: wrap, +1; 0 -> 1: +1
+    assert ok == [True, True, False, True, True, True, True]
+    assert (state.lost, state.out_of_order, state.accepted) == (10, 1, 6)
     assert state.valid
 
 
