@@ -251,6 +251,10 @@ class Control:
         st.tieup_mu_error = e
         self.act2_mu.set_mu_model_error(e)
         e_off = e if tieup == TIEUP_LEGACY else 0.0
+        if not tie and -0.9 <= err <= 0.9:
+            # any other run (issue 11 envelope): MuModelError in both clutches' own mu-based
+            # models (eq 34 inverse/table, modelled_torque); the mu-free eq 15 ignores it
+            e_off = err
         self.act1.set_mu_model_error(e_off)
         self.act2.set_mu_model_error(e_off)
 

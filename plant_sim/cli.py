@@ -30,8 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--params", default=None, help="bench parameter file (default: the variant's file)")
     ap.add_argument("--scenario", default="idle", choices=SCENARIO_NAMES)
     ap.add_argument("--mu-model-error", type=float, default=None,
-                    help="relative mu error injected into the firmware's actuator model (tie-up)")
-    ap.add_argument("--mu-physical-scale", type=float, default=1.0,
+                    help="relative mu error of the firmware's mu-based models (MuModelError), every "
+                         "scenario (tie-up: on-coming model only, default -0.4)")
+    ap.add_argument("--mu-physical-scale", "--mu-scale", dest="mu_physical_scale", type=float, default=1.0,
                     help="scale of the physical disk mu (the 'physical mu deviates' case)")
     ap.add_argument("--disturbance-observer", action="store_true")
     ap.add_argument("--disk-temp-c", type=float, default=None, metavar="T",

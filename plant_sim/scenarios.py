@@ -68,12 +68,14 @@ class Scenario:
     t_shift_start: float = math.nan
     t_shift_end: float = math.nan
     mu_physical_scale: float = 1.0      # "physical mu deviates" injection on the plant side
+    mu_model_error: float = 0.0         # sent as BENCH_SCENARIO_CTRL.MuModelError (firmware side)
     settle_after_s: float = 0.5         # how long to keep recording after the shift completed
     disk_temp_c: float | None = None    # warm start of both clutches' plates [degC]; None: ambient
 
     def start(self, bench) -> None:
         self.requests.command = CMD_START
         self.requests.experiment_id = self.experiment_id
+        self.requests.mu_model_error = self.mu_model_error
         bench.friction1.scale = self.mu_physical_scale
         bench.friction2.scale = self.mu_physical_scale
         if self.disk_temp_c is not None:
@@ -146,7 +148,6 @@ class UpshiftScenario(Scenario):
     clutch-1 shaft reaches the shift speed; finished when gear 2 is engaged."""
     ps_torque_nm: float = 21.0
     shift_speed_rpm: float = 300.0
-    mu_model_error: float = 0.0
     inertia_phase_control: int = 1
     disturbance_observer: int = 0
     tieup_protocol: str = "paper"       # TIEUP_PROTOCOLS; sent only by the tie-up experiment
@@ -157,7 +158,6 @@ class UpshiftScenario(Scenario):
         r = self.requests
         r.driver_torque_nm = self.ps_torque_nm
         r.ps_torque_setpoint = self.ps_torque_nm
-        r.mu_model_error = self.mu_model_error
         r.inertia_phase_control = self.inertia_phase_control
         r.disturbance_observer = self.disturbance_observer
         r.tieup_protocol = TIEUP_PROTOCOLS.index(self.tieup_protocol)
@@ -199,6 +199,47 @@ class UpshiftScenario(Scenario):
 
 
 @dataclass
+class DownshiftScenario(UpshiftScenario):
+    """Power-on down-shift 2->1: the up-shift 1->2 of :class:`UpshiftScenario` (same launch and
+    shift speed), ``pause_s`` in gear 2 under the same driver torque, then the driver asks for
+    gear 1 with the torque still applied (a kick-down); finished ``settle_after_s`` after gear 1
+    is engaged again. ``t_shift_start``/``t_shift_end`` are the down-shift's."""
+    pause_s: float = 0.3
+    _phase: str = "up"
+    _up_done: float = math.nan
+    _engaged1_since: float = math.nan
+
+    def update(self, t, bench, fw):
+        if self._phase == "up":
+            super().update(t, bench, fw)
+            if self.finished or math.isnan(self._engaged2_since) or t - self._engaged2_since < self.pause_s:
+                return
+            self._phase = "down"
+            self._up_done = t
+            r = self.requests
+            r.request = REQ_DOWNSHIFT
+            r.target_gear = 1
+            self.t_shift_start = t
+            self.t_shift_end = math.nan
+            self.events.append((round(t, 4), "downshift request", f"w_c1 = {bench.i1 * bench.w_d / RPM:.0f} rpm"))
+            return
+        Scenario.update(self, t, bench, fw)
+        if self.finished:
+            return
+        if fw.valid and fw.phase == PH_ENGAGED and fw.gear == 1:
+            if math.isnan(self._engaged1_since):
+                self._engaged1_since = t
+                self.t_shift_end = t
+            if t - self._engaged1_since >= self.settle_after_s:
+                self.finish(t, True, "down-shift 2->1 completed")
+
+    def summary(self) -> dict:
+        out = super().summary()
+        out["upshift_end_s"] = self._up_done
+        return out
+
+
+@dataclass
 class EndOfLineScenario(Scenario):
     """End-of-line calibration (tools/calibration/calibrate.py): the load module's brake locks the output,
     the tester on the TCU's place commands actuators and power source (torque or speed mode)
@@ -220,8 +261,8 @@ class EndOfLineScenario(Scenario):
             self.finish(t, True, "end-of-line procedure complete")
 
 
-SCENARIO_NAMES = ("idle", "launch-forward", "launch-backward", "upshift-validation", "tieup",
-                  "demo", "e2e", "endurance", "eol")
+SCENARIO_NAMES = ("idle", "launch-forward", "launch-backward", "upshift-validation", "downshift",
+                  "tieup", "demo", "e2e", "endurance", "eol")
 
 
 # Facing temperature at the start of the paper's shift experiments (sec 3.3.3, 3.4). The paper
@@ -233,22 +274,46 @@ SHIFT_DISK_TEMP_C = 80.0
 DISK_TEMP_RANGE_C = (-40.0, 400.0)      # what the thermal model and BENCH_STATUS.C*_DiskTemp cover
 
 
+# BENCH_SCENARIO_CTRL.MuModelError's DBC range (relative error of the firmware's model mu)
+MU_MODEL_ERROR_RANGE = (-0.9, 0.9)
+# factor on the bench's physical facing mu (nominal ~0.35, docs/facing_friction.md): 0.1 gives
+# ~0.035 (an oil-contaminated facing), 3.0 ~1.05 (above any dry organic facing); outside that the
+# friction model is used beyond anything it was built from
+MU_SCALE_RANGE = (0.1, 3.0)
+SHIFT_SCENARIOS = ("upshift-validation", "downshift", "tieup")
+
+
 def make_scenario(name: str, *, mu_model_error: float | None = None,
                   mu_physical_scale: float = 1.0, disturbance_observer: bool = False,
                   tieup_protocol: str = "paper", disk_temp_c: float | None = None) -> Scenario:
     """Scenario by name; unknown names raise ValueError listing the known ones.
 
+    ``mu_model_error`` (relative, BENCH_SCENARIO_CTRL.MuModelError, every scenario): sent to the
+    firmware, which applies it to its mu-based models; default 0, in the tie-up -0.4 (sec 3.4).
+    ``mu_physical_scale``: factor on the bench's physical facing mu of both clutches (every
+    scenario). Values outside MU_MODEL_ERROR_RANGE / MU_SCALE_RANGE raise ValueError naming them.
     ``tieup_protocol`` (tie-up only): "paper" (sec 3.4, default) or "legacy"; another value, or
     "legacy" for another scenario, raises ValueError naming it. ``disk_temp_c``: facing
-    temperature of both clutches at the start [degC]; default SHIFT_DISK_TEMP_C for the paper's
-    shift experiments (upshift-validation, tieup), bench ambient for the others."""
+    temperature of both clutches at the start [degC]; default SHIFT_DISK_TEMP_C for the shift
+    experiments (SHIFT_SCENARIOS), bench ambient for the others."""
+    if mu_model_error is not None:
+        lo, hi = MU_MODEL_ERROR_RANGE
+        if not (math.isfinite(mu_model_error) and lo <= mu_model_error <= hi):
+            raise ValueError(f"mu_model_error {mu_model_error!r} outside the DBC range "
+                             f"BENCH_SCENARIO_CTRL.MuModelError {lo:g}..{hi:g}")
+    lo, hi = MU_SCALE_RANGE
+    if not (math.isfinite(mu_physical_scale) and lo <= mu_physical_scale <= hi):
+        raise ValueError(f"mu_physical_scale {mu_physical_scale!r} outside the physical range {lo:g}..{hi:g}")
     sc = _make_scenario(name, mu_model_error, mu_physical_scale, disturbance_observer, tieup_protocol)
+    if mu_model_error is not None:
+        sc.mu_model_error = float(mu_model_error)
+    sc.mu_physical_scale = float(mu_physical_scale)
     if disk_temp_c is not None:
         lo, hi = DISK_TEMP_RANGE_C
         if not lo <= disk_temp_c <= hi:
             raise ValueError(f"disk_temp_c {disk_temp_c!r} degC outside {lo:g}..{hi:g} degC")
         sc.disk_temp_c = float(disk_temp_c)
-    elif name in ("upshift-validation", "tieup"):
+    elif name in SHIFT_SCENARIOS:
         sc.disk_temp_c = SHIFT_DISK_TEMP_C
     return sc
 
@@ -266,16 +331,18 @@ def _make_scenario(name, mu_model_error, mu_physical_scale, disturbance_observer
         return LaunchExperiment("launch-backward", EXP_LAUNCH_BACKWARD, 6.0, ps_speed_rpm=-400.0)
     if name in ("upshift-validation", "demo", "e2e"):
         exp = {"upshift-validation": EXP_UPSHIFT_VALIDATION, "demo": EXP_DEMO, "e2e": EXP_DEMO}[name]
-        return UpshiftScenario(name, exp, 12.0, mu_model_error=mu_model_error or 0.0,
-                               settle_after_s=0.5 if name == "e2e" else 1.5,
-                               mu_physical_scale=mu_physical_scale,
+        return UpshiftScenario(name, exp, 12.0, settle_after_s=0.5 if name == "e2e" else 1.5,
                                disturbance_observer=int(disturbance_observer))
+    if name == "downshift":
+        # the firmware treats it as a normal drive (no experiment id of its own in the DBC)
+        return DownshiftScenario("downshift", EXP_UPSHIFT_VALIDATION, 14.0, settle_after_s=1.0,
+                                 disturbance_observer=int(disturbance_observer))
     if name == "tieup":
         # 3 s after gear 2: with the identified drive-line damping (c_d = 25, zeta 0.04) the
         # shuffle needs ~1.5-2 s to fall to 25 % of its peak; 1.5 s censored the settling time
         return UpshiftScenario("tieup", EXP_TIEUP, 12.0, inertia_phase_control=0, settle_after_s=3.0,
                                mu_model_error=-0.4 if mu_model_error is None else mu_model_error,
-                               mu_physical_scale=mu_physical_scale, tieup_protocol=tieup_protocol)
+                               tieup_protocol=tieup_protocol)
     if name == "eol":                        # end-of-line calibration tester (tools/calibration/calibrate.py)
         return EndOfLineScenario("eol", EXP_NONE, 600.0)
     if name == "endurance":                  # repeated up/down shifts (plant_sim/endurance_scenario.py)

@@ -14,7 +14,11 @@ from pathlib import Path
 
 from brdct_common.outdir import prepare_output_dir
 from brdct_common.transport import BUS_KINDS
-from tools.run.launcher import SCENARIOS, resolve_bus, run_bench
+from tools.run.launcher import SCENARIOS as _RUNNER_SCENARIOS
+from tools.run.launcher import resolve_bus, run_bench
+
+# the runner's list plus the issue-11 scenarios (run_bench passes any plant scenario name on)
+SCENARIOS = _RUNNER_SCENARIOS + tuple(n for n in ("downshift",) if n not in _RUNNER_SCENARIOS)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,8 +34,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--fault", action="append", default=[], metavar="SPEC",
                     help="fault injected by the plant: KIND[,trigger=..][,delay=S][,duration=S][,clutch=N][,value=X]")
     ap.add_argument("--mu-model-error", type=float, default=None, metavar="E",
-                    help="relative mu error of the on-coming clutch's actuator model, tie-up only "
-                         "(default -0.4, sec 3.4; DBC range -0.9..0.9)")
+                    help="relative error of the firmware's mu-based models (BENCH_SCENARIO_CTRL.MuModelError, "
+                         "DBC range -0.9..0.9), every scenario; in the tie-up the on-coming clutch's "
+                         "model only (default -0.4, sec 3.4), elsewhere default 0")
+    ap.add_argument("--mu-scale", type=float, default=None, metavar="X",
+                    help="factor on the bench's physical facing mu of both clutches (0.1..3.0), every "
+                         "scenario (default 1)")
     ap.add_argument("--tieup-protocol", default="paper", choices=("paper", "legacy"),
                     help="tie-up only: 'paper' (sec 3.4, default) or 'legacy' (error also in the "
                          "conventional off-going eq 34, torque-following ramp-down; comparison only)")
@@ -48,20 +56,19 @@ def main(argv=None) -> int:
     if args.scenario not in SCENARIOS:
         print(f"brdct bench: unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}", file=sys.stderr)
         return 2
-    if args.scenario != "tieup" and (args.tieup_protocol != "paper" or args.mu_model_error is not None):
-        print(f"brdct bench: --tieup-protocol and --mu-model-error apply to scenario 'tieup' only, "
-              f"not {args.scenario!r}", file=sys.stderr)
+    if args.scenario != "tieup" and args.tieup_protocol != "paper":
+        print(f"brdct bench: --tieup-protocol applies to scenario 'tieup' only, not {args.scenario!r}",
+              file=sys.stderr)
         return 2
-    if args.mu_model_error is not None and not -0.9 <= args.mu_model_error <= 0.9:
-        print(f"brdct bench: --mu-model-error {args.mu_model_error!r} outside the DBC range "
-              f"BENCH_SCENARIO_CTRL.MuModelError -0.9..0.9", file=sys.stderr)
-        return 2
-    # the plant's own scenario rules (start temperature range, ...), checked before two processes start
+    # the plant's own scenario rules (MuModelError's DBC range, the physical mu scale, the start
+    # temperature range, ...), checked before two processes start
     from plant_sim.scenarios import make_scenario
     try:
-        make_scenario(args.scenario, disk_temp_c=args.disk_temp_c)
+        make_scenario(args.scenario, disk_temp_c=args.disk_temp_c, mu_model_error=args.mu_model_error,
+                      mu_physical_scale=1.0 if args.mu_scale is None else args.mu_scale,
+                      tieup_protocol=args.tieup_protocol)
     except ValueError as exc:
-        print(f"brdct bench: --disk-temp-c: {exc}", file=sys.stderr)
+        print(f"brdct bench: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out or f"out/{args.scenario}-{args.variant}")
     problem = prepare_output_dir(out)
@@ -99,8 +106,10 @@ def main(argv=None) -> int:
     extra_p = (["--params", args.params] if args.params else []) + [a for f in args.fault for a in ("--fault", f)]
     if args.scenario == "tieup":
         extra_p += ["--tieup-protocol", args.tieup_protocol]
-        if args.mu_model_error is not None:
-            extra_p += ["--mu-model-error", repr(args.mu_model_error)]
+    if args.mu_model_error is not None:
+        extra_p += ["--mu-model-error", repr(args.mu_model_error)]
+    if args.mu_scale is not None:
+        extra_p += ["--mu-physical-scale", repr(args.mu_scale)]
     if args.disk_temp_c is not None:
         extra_p += ["--disk-temp-c", repr(args.disk_temp_c)]
     extra_f = ["--calibration", args.calibration] if args.calibration else []

@@ -17,6 +17,7 @@ COMMANDS = {
     "demo": ("tools.cli.demo", "the demo: up-shift and tie-up comparison on both benches"),
     "experiments": ("tools.cli.demo:experiments_main", "run the paper's experiments and print the side-by-side tables"),
     "sweep": ("tools.analysis.sweep", "Monte-Carlo sweep of tie-up / up-shift scenarios"),
+    "envelope": ("tools.analysis.envelope", "robustness envelope: mu model error x mu scale x disk temperature grid"),
     "faults": ("tools.analysis.fault_campaign", "fault campaign table"),
     "benchmark": ("tools.benchmarks.benchmark", "benchmarks: firmware, plant, codec, unix-bus, endurance"),
 }
