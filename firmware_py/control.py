@@ -16,6 +16,7 @@ from __future__ import annotations
 from .actuator_control import ClutchActuatorController
 from .calibration import FirmwareCalibration
 from .generated.dbc_values import ActuatorDriverMode, ExperimentId, PsMode, TieupProtocol
+from .launch_control import LaunchController
 from .phases import ClutchRole, Phase, PsRole
 from .reference_planner import DriveTorqueReferencePlanner, SlipReferencePlanner
 from .shift_controller import HinfCoefficients, HinfShiftController
@@ -27,6 +28,7 @@ _PH_IP = int(Phase.INERTIA_PHASE)
 _PH_FAULT = int(Phase.FAULT_SAFE)
 _PH_INIT = int(Phase.INIT)
 _PH_NEUTRAL = int(Phase.NEUTRAL)
+_PH_LAUNCH = int(Phase.LAUNCH)
 
 # DBC value tables (generated module), as plain ints for the tick
 PS_MODE_OFF, PS_MODE_TORQUE, PS_MODE_SPEED = int(PsMode.OFF), int(PsMode.TORQUE), int(PsMode.SPEED)
@@ -93,11 +95,10 @@ class Control:
         self.hinf = HinfShiftController(coeffs)
         self.slip_plan = SlipReferencePlanner()
         self.td_plan = DriveTorqueReferencePlanner()
+        self.launch = LaunchController(strategy, tick_s)      # LAUNCH: launch_control.py
         # strategy values the per-tick code reads (no attribute chains in the tick)
         self._hold_margin = strategy.hold_torque_margin
         self._hold_min = strategy.hold_torque_min_Nm
-        self._launch_ramp_s = strategy.launch_torque_ramp_s
-        self._launch_margin = strategy.launch_torque_margin
         self._tp_ramp_s = strategy.torque_phase_ramp_s
         self._ip_margin = strategy.open_loop_ip_margin
         self._x_force_bwd = strategy.experiment_force_max_backward_N
@@ -118,7 +119,9 @@ class Control:
         if phase == st.prev_phase:
             return
         st.prev_phase = phase
-        if phase == _PH_TP:
+        if phase == _PH_LAUNCH:
+            self.launch.start()
+        elif phase == _PH_TP:
             off = st.T1_est if pout.offgoing == 1 else st.T2_est
             demand = st.pin.driver_torque_Nm
             st.T_off0 = off if off > demand else demand
@@ -271,8 +274,9 @@ class Control:
 
     def _cmd_slip_launch(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool,
                          pt: float) -> None:
-        r = pt / self._launch_ramp_s
-        ctrl.set_torque(self._launch_margin * st.pin.driver_torque_Nm * (r if r < 1.0 else 1.0))
+        pin = st.pin
+        w_c = pin.w_c1 if ctrl is self.a1 else pin.w_c2
+        ctrl.set_torque(self.launch.torque_target(pin.w_ps, w_c, pin.driver_torque_Nm, pt))
 
     def _cmd_ramp_up(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool, pt: float) -> None:
         r = pt / self._tp_ramp_s

@@ -37,6 +37,18 @@ class PlausibilityLimits:
 
 
 @dataclass(frozen=True)
+class LaunchStrategy:
+    """Drive-away launch on the launch clutch (firmware_py/launch_control.py). SI units."""
+    creep_torque_Nm: float          # launch clutch torque with the pedal at zero
+    sync_start_fraction: float      # plan slip -> 0 once w_c >= fraction * w_ps
+    lockup_duration_s: float        # planned slip-to-zero time (quintic, SlipReferencePlanner)
+    slip_bandwidth_rad_s: float     # slip loop bandwidth (P gain = J_eff * bandwidth)
+    slip_integral_rad_s: float      # PI corner (I gain = P gain * corner)
+    torque_max_Nm: float            # launch clutch torque target limit
+    slip_rate_filter_hz: float      # first-order filter of the measured slip rate
+
+
+@dataclass(frozen=True)
 class ShiftStrategy:
     # drivetrain nominal (eqs 17-27)
     J_ps: float                 # kg m^2
@@ -69,6 +81,7 @@ class ShiftStrategy:
     speed_plausible_max_rad_s: float
     fault_debounce_s: float
     plausibility: PlausibilityLimits
+    launch: LaunchStrategy
 
     @property
     def J_out(self) -> float:
@@ -121,4 +134,14 @@ def load_strategy(path: str | Path) -> ShiftStrategy:
         else:
             values[fld.name] = pl.positive(fld.name)
     pl.finish()
-    return ShiftStrategy(**dt, **sh, **ex, **fd, plausibility=PlausibilityLimits(**values))
+    la = Section(data, src, "launch")
+    launch = LaunchStrategy(
+        creep_torque_Nm=la.nonnegative("creep_torque_Nm", maximum=50.0),
+        sync_start_fraction=la.number("sync_start_fraction", minimum=0.1, maximum=0.95),
+        lockup_duration_s=la.positive("lockup_duration_s", maximum=3.0),
+        slip_bandwidth_rad_s=la.positive("slip_bandwidth_rad_s", maximum=200.0),
+        slip_integral_rad_s=la.nonnegative("slip_integral_rad_s", maximum=50.0),
+        torque_max_Nm=la.positive("torque_max_Nm", maximum=500.0),
+        slip_rate_filter_hz=la.positive("slip_rate_filter_hz", maximum=500.0))
+    la.finish()
+    return ShiftStrategy(**dt, **sh, **ex, **fd, plausibility=PlausibilityLimits(**values), launch=launch)

@@ -114,6 +114,8 @@ class Bench:
         self.rng = random.Random(p.sensors.seed)
         self.act1 = Actuator()
         self.act2 = Actuator()
+        self.engine = None            # plant_sim.power_source.EngineLikeSource (drive-away scenarios)
+        self.T_grade = 0.0            # road-grade torque at the wheel [Nm] (> 0 pulls backwards)
         self.reset()
 
     # ------------------------------------------------------------------------------------
@@ -349,18 +351,19 @@ class Bench:
         # vehicle with brake / rolling resistance (stick-slip)
         w_v = self.w_v
         resist = self.brake_cmd + self.roll_torque
-        if w_v == 0.0 and -resist <= T_d <= resist:
+        F = T_d - self.T_grade          # drive torque net of the road grade (0 on the flat)
+        if w_v == 0.0 and -resist <= F <= resist:
             self.vehicle_stuck = True
-            self.T_v = T_d
+            self.T_v = F
         else:
             self.vehicle_stuck = False
-            if w_v > 0.0 or (w_v == 0.0 and T_d > 0.0):
+            if w_v > 0.0 or (w_v == 0.0 and F > 0.0):
                 T_v = resist
             else:
                 T_v = -resist
             self.T_v = T_v
-            w_new = w_v + h * (T_d - T_v) / self.J_v
-            if w_v * w_new < 0.0 or (w_v == 0.0 and (T_d - T_v) * w_new < 0.0):
+            w_new = w_v + h * (F - T_v) / self.J_v
+            if w_v * w_new < 0.0 or (w_v == 0.0 and (F - T_v) * w_new < 0.0):
                 w_new = 0.0
             self.w_v = w_new
             self.energy_dissipated += h * abs(self.w_v) * resist
@@ -384,6 +387,8 @@ class Bench:
                 self.ps_integral += ps.speed_ki * err * h
         else:
             demand = 0.0
+        if self.engine is not None and self.ps_mode != PS_SPEED:
+            demand = self.engine.torque_demand(demand, self.w_ps, h)   # engine-like source
         if demand > lim:
             demand = lim
         elif demand < -lim:

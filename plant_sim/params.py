@@ -167,6 +167,18 @@ class PowerSourceParams:
 
 
 @dataclass(frozen=True)
+class EngineLikeParams:
+    """The power source's engine emulation for the drive-away scenarios (plant_sim.power_source)."""
+    idle_speed: float             # rad/s
+    idle_kp: float                # Nm s/rad
+    idle_ki: float                # Nm/rad
+    idle_torque_max: float        # Nm
+    request_tau: float            # s
+    stall_speed: float            # rad/s
+    start_speed: float            # rad/s, speed at the scenario start (engine running)
+
+
+@dataclass(frozen=True)
 class SensorParams:
     encoder_pulses_per_rev: int
     force_range: float            # N
@@ -212,6 +224,7 @@ class BenchParams:
     sensors: SensorParams
     integration: IntegrationParams
     command: CommandParams
+    engine_like: EngineLikeParams | None = None   # [engine_like_source]; None if the file has none
     variation: object = None      # plant_sim.variation.BenchVariation applied to this bench, or None
 
 
@@ -393,6 +406,22 @@ def load_bench_params(path: str | Path) -> BenchParams:
         speed_limit=ps.positive("speed_limit_rad_s"))
     ps.finish()
 
+    engine = None
+    if "engine_like_source" in data:
+        en = Section(data, src, "engine_like_source")
+        engine = EngineLikeParams(
+            idle_speed=en.positive("idle_speed_rad_s"), idle_kp=en.positive("idle_kp_Nms_per_rad"),
+            idle_ki=en.nonnegative("idle_ki_Nm_per_rad"),
+            idle_torque_max=en.positive("idle_torque_max_Nm", maximum=power.torque_limit),
+            request_tau=en.positive("request_tau_s", maximum=2.0),
+            stall_speed=en.positive("stall_speed_rad_s"), start_speed=en.positive("start_speed_rad_s"))
+        en.finish()
+        if not engine.stall_speed < engine.idle_speed <= power.speed_limit:
+            raise en.error("idle_speed_rad_s", f"need stall_speed_rad_s < idle_speed_rad_s <= "
+                                               f"[power_source].speed_limit_rad_s ({power.speed_limit:g})")
+        if not engine.stall_speed < engine.start_speed <= power.speed_limit:
+            raise en.error("start_speed_rad_s", "need stall_speed_rad_s < start_speed_rad_s <= speed limit")
+
     se = Section(data, src, "sensors")
     sensors = SensorParams(
         encoder_pulses_per_rev=se.integer("encoder_pulses_per_rev", minimum=1),
@@ -422,7 +451,8 @@ def load_bench_params(path: str | Path) -> BenchParams:
     return BenchParams(source=src, sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
                        variant=variant, pack=pack, actuator=actuator, friction=friction,
                        thermal=thermal, drivetrain=drivetrain, road_load=road, power_source=power,
-                       sensors=sensors, integration=integration, command=command)
+                       sensors=sensors, integration=integration, command=command,
+                       engine_like=engine)
 
 
 def load_variant(variant: str) -> BenchParams:

@@ -240,6 +240,93 @@ class DownshiftScenario(UpshiftScenario):
 
 
 @dataclass
+class DriveAwayScenario(Scenario):
+    """Drive-away from rest with the engine-like power source (plant_sim.power_source): the
+    source runs at idle in NEUTRAL with the brake released, then at ``pedal_at_s`` the driver
+    selects drive (Request LAUNCH, gear 1) with ``pedal_torque_nm`` (0: creep). ``grade`` (rise
+    over run) adds a road-grade torque m g sin(atan(grade)) r_w at the wheel (hill start).
+
+    Finished with success ``settle_after_s`` after the firmware reports ENGAGED in gear 1 (the
+    launch clutch locked up), or at ``time_limit_s`` for a creep that is still slipping with the
+    vehicle moving forward; failed if the source stalls, the vehicle rolls back by more than
+    ``rollback_limit_m`` (hill start: brake held until the pedal step) or does not move, or the firmware ends in FAULT_SAFE / aborts LAUNCH."""
+    pedal_torque_nm: float = 30.0
+    pedal_at_s: float = 0.5
+    grade: float = 0.0
+    rollback_limit_m: float = 0.05
+    creep: bool = False
+    _engaged_since: float = math.nan
+    _x_m: float = 0.0
+    _x_min_m: float = 0.0
+    _launched: bool = False
+
+    def start(self, bench):
+        super().start(bench)
+        p = bench.params
+        if p.engine_like is None:
+            raise ValueError(f"scenario {self.name!r} needs [engine_like_source] in {p.source}")
+        from .power_source import EngineLikeSource
+        bench.engine = EngineLikeSource(p.engine_like)
+        bench.w_ps = p.engine_like.start_speed
+        bench.T_ps = 0.0
+        # on the flat the brake is off from the start; on a hill the driver holds it until the
+        # pedal step (brake off and pedal together, no hill-hold assist)
+        bench.brake_cmd = p.road_load.brake_torque_max if self.grade > 0.0 else 0.0
+        dt = p.drivetrain
+        theta = math.atan(self.grade)
+        bench.T_grade = dt.vehicle_mass * 9.81 * math.sin(theta) * dt.wheel_radius
+        r = self.requests
+        r.request = REQ_NONE
+        r.target_gear = 0
+        r.driver_torque_nm = 0.0
+
+    def update(self, t, bench, fw):
+        super().update(t, bench, fw)
+        self._x_m += bench.w_v * bench.params.drivetrain.wheel_radius * bench.tick_s
+        if self._x_m < self._x_min_m:
+            self._x_min_m = self._x_m
+        if self.finished:
+            return
+        r = self.requests
+        if not self._launched and t >= self.pedal_at_s and fw.valid and fw.phase == PH_NEUTRAL:
+            self._launched = True
+            r.request = REQ_LAUNCH
+            r.target_gear = 1
+            r.driver_torque_nm = self.pedal_torque_nm
+            bench.brake_cmd = 0.0
+            self.t_shift_start = t
+            self.events.append((round(t, 4), "pedal", f"{self.pedal_torque_nm:g} Nm, brake off"))
+        if bench.engine is not None and bench.engine.stalled:
+            self.finish(t, False, f"power source stalled (below {bench.params.engine_like.stall_speed:g} rad/s)")
+            return
+        if -self._x_min_m > self.rollback_limit_m:
+            self.finish(t, False, f"vehicle rolled back {-self._x_min_m:.3f} m (limit {self.rollback_limit_m:g} m)")
+            return
+        if self._launched and fw.valid and fw.phase == PH_NEUTRAL and t > self.t_shift_start + 0.1:
+            self.finish(t, False, "firmware aborted LAUNCH (back in NEUTRAL)")
+            return
+        if self._launched and fw.valid and fw.phase == PH_ENGAGED and fw.gear == 1:
+            if math.isnan(self._engaged_since):
+                self._engaged_since = t
+                self.t_shift_end = t
+            if t - self._engaged_since >= self.settle_after_s:
+                self.finish(t, True, "launch: clutch 1 locked up, gear 1 engaged")
+        if self.creep and t >= self.time_limit_s - 0.01 and not self.finished:
+            moving = bench.w_v > 0.0 and self._x_m > 0.0
+            self.finish(t, moving, "creep: vehicle moving forward on the slipping clutch" if moving
+                        else "creep: vehicle not moving")
+
+    def summary(self) -> dict:
+        out = super().summary()
+        out["settings"] = {"pedal_torque_Nm": self.pedal_torque_nm, "grade": self.grade,
+                           "mu_model_error": self.mu_model_error, "mu_physical_scale": self.mu_physical_scale,
+                           "disk_temp_start_C": self.disk_temp_c}
+        out["travel_m"] = self._x_m
+        out["rollback_m"] = -self._x_min_m
+        return out
+
+
+@dataclass
 class EndOfLineScenario(Scenario):
     """End-of-line calibration (tools/calibration/calibrate.py): the load module's brake locks the output,
     the tester on the TCU's place commands actuators and power source (torque or speed mode)
@@ -262,7 +349,8 @@ class EndOfLineScenario(Scenario):
 
 
 SCENARIO_NAMES = ("idle", "launch-forward", "launch-backward", "upshift-validation", "downshift",
-                  "tieup", "demo", "e2e", "endurance", "eol")
+                  "tieup", "demo", "e2e", "endurance", "eol", "launch", "creep", "hill-start")
+DRIVE_AWAY_SCENARIOS = ("launch", "creep", "hill-start")
 
 
 # Facing temperature at the start of the paper's shift experiments (sec 3.3.3, 3.4). The paper
@@ -343,6 +431,13 @@ def _make_scenario(name, mu_model_error, mu_physical_scale, disturbance_observer
         return UpshiftScenario("tieup", EXP_TIEUP, 12.0, inertia_phase_control=0, settle_after_s=3.0,
                                mu_model_error=-0.4 if mu_model_error is None else mu_model_error,
                                tieup_protocol=tieup_protocol)
+    if name == "launch":                     # drive-away: pedal step from idle, flat road
+        return DriveAwayScenario("launch", EXP_NONE, 8.0, pedal_torque_nm=30.0, settle_after_s=1.0)
+    if name == "creep":                      # pedal 0, brake off: the clutch's creep torque alone
+        return DriveAwayScenario("creep", EXP_NONE, 4.0, pedal_torque_nm=0.0, creep=True, settle_after_s=1.0)
+    if name == "hill-start":                 # 8 % grade (4.6 deg): brake off and pedal together
+        return DriveAwayScenario("hill-start", EXP_NONE, 8.0, pedal_torque_nm=40.0, grade=0.08,
+                                 settle_after_s=1.0)
     if name == "eol":                        # end-of-line calibration tester (tools/calibration/calibrate.py)
         return EndOfLineScenario("eol", EXP_NONE, 600.0)
     if name == "endurance":                  # repeated up/down shifts (plant_sim/endurance_scenario.py)
