@@ -307,9 +307,7 @@ class PhaseLimits:
     init_s: float = 2.0              #: start-up grace until every control frame is valid
     sync_slip_rad_s: float = 2.0     #: |w_ps - w_c,on-coming| below this counts as synchronised
     sync_dwell_s: float = 0.020      #: ... continuously for this long
-    #: launch clutch slip that ends LAUNCH. Small: LOCKUP clamps the clutch (HOLD), and the slip
-    #: left at that moment is taken out as a torque pulse of ~J_ps * slip (a lock-up shock)
-    launch_lockup_slip_rad_s: float = 0.5
+    launch_lockup_slip_rad_s: float = 3.0  #: launch clutch slip that ends LAUNCH
     torque_zero_Nm: float = 0.5      #: off-going est. torque <= this counts as zero crossing
     power_on_min_torque_Nm: float = 0.0  #: down-shift only if driver torque >= this (power-on)
     launch_gear: int = 1

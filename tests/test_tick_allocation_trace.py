@@ -8,7 +8,8 @@ brdct_common frame (application tick, codecs, receive monitor, node I/O) or a ge
 ``<codec NAME>`` function fails the test and names file:line.
 
 * ``test_traced_tick_through_every_phase``: > 10,000 traced lockstep ticks through all ten
-  phases (launch, up-shift, power-on down-shift, a fault by lost bus, launch experiment).
+  phases (launch, up-shift, power-on down-shift, a fault by lost bus, launch experiment, the
+  drive-away launch with its slip-to-zero stage).
 * ``test_mutation_*``: the tick (or a codec method) with one extra allocating line fails the
   checker, which names exactly that line - the checker can fail.
 * ``test_codec_validate_creates_no_tuple``: decoding a received frame creates no tuple (the
@@ -121,6 +122,14 @@ def test_traced_tick_through_every_phase():
     try:
         run.run_bench(bench)
         assert bench.plant.scenario.success, bench.plant.scenario.reason
+    finally:
+        bench.close()
+    # drive-away launch (launch_control.py: launch torque, then the planned slip to zero)
+    bench = _bench("launch")
+    try:
+        run.run_bench(bench)
+        assert bench.plant.scenario.success, bench.plant.scenario.reason
+        assert bench.app.control.launch.stage == 2          # the slip-to-zero stage was ticked
     finally:
         bench.close()
 

@@ -133,7 +133,7 @@ def run_cell(task: dict) -> dict:
                 _, jerk = vehicle_jerk(t[:k], w_v[:k], plant.params.drivetrain.wheel_radius)
                 row["max_jerk_m_per_s3"] = float(np.max(np.abs(jerk[i0:k])))
                 neg = min(float(tc1[i0:k].min()), float(tc2[i0:k].min()), 0.0)
-                row["peak_negative_torque_Nm"] = -neg
+                row["peak_negative_torque_Nm"] = 0.0 - neg if neg < 0.0 else 0.0
             if not math.isnan(te):
                 row["shift_time_s"] = te - ts
     except Exception as exc:  # a broken cell is a result of the envelope, not its end

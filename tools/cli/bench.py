@@ -18,7 +18,26 @@ from tools.run.launcher import SCENARIOS as _RUNNER_SCENARIOS
 from tools.run.launcher import resolve_bus, run_bench
 
 # the runner's list plus the issue-11 scenarios (run_bench passes any plant scenario name on)
-SCENARIOS = _RUNNER_SCENARIOS + tuple(n for n in ("downshift",) if n not in _RUNNER_SCENARIOS)
+SCENARIOS = _RUNNER_SCENARIOS + tuple(n for n in ("downshift", "launch", "creep", "hill-start")
+                                      if n not in _RUNNER_SCENARIOS)
+DRIVE_AWAY = ("launch", "creep", "hill-start")
+
+
+def drive_away_analysis(out: Path, result: dict, variant: str) -> dict:
+    """The drive-away figures (tools.analysis.drive_away) of a run directory; {"error": ...}
+    naming the file if the recording cannot be read."""
+    try:
+        from plant_sim.params import load_bench_params, load_variant
+        from tools.analysis.drive_away import analyse_drive_away
+        from tools.analysis.experiments import load_run
+        src = result.get("plant", {}).get("params_source")
+        params = load_bench_params(src) if src else load_variant(variant)
+        run = load_run(out)
+        t_pedal = result.get("plant", {}).get("shift_start_s")
+        return analyse_drive_away(run.truth, params.drivetrain.wheel_radius,
+                                  float("nan") if t_pedal is None else float(t_pedal))
+    except (OSError, ValueError, KeyError) as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -118,6 +137,8 @@ def main(argv=None) -> int:
     try:
         from tools.analysis.experiments import analyse_run
         analysis = analyse_run(out, result)
+        if args.scenario in DRIVE_AWAY:
+            analysis.update(drive_away_analysis(out, result, args.variant))
         result["analysis"] = analysis
         (out / "result.json").write_text(json.dumps(result, indent=2, default=str))
     except ImportError:
