@@ -263,7 +263,9 @@ def plot_heatmaps(rows, disk_temp_c: float, path: Path) -> None:
             for (e, s), r in by.items():
                 txt = ("ok" if r["completed"] else (f"FS{r['fault_code']}" if r["fault_safe"] else "fail")) \
                     if key == "completed" else ("" if r[key] is None or not r["completed"] else f"{r[key]:.1f}")
-                ax.text(errs.index(e), scales.index(s), txt, ha="center", va="center", fontsize=6, color="k")
+                if txt:
+                    ax.text(errs.index(e), scales.index(s), txt, ha="center", va="center", fontsize=6, color="k",
+                            bbox={"facecolor": "white", "alpha": 0.6, "lw": 0, "pad": 1})
             if key != "completed":
                 cb = fig.colorbar(im, ax=ax, fraction=0.046)
                 if key == "max_jerk_m_per_s3":
@@ -374,13 +376,13 @@ def main(argv=None) -> int:
         print(f"\rbrdct envelope: {done}/{total} runs, {failed} not completed, {time.monotonic() - t0:.0f} s ",
               end="" if done < total else "\n", file=sys.stderr, flush=True)
 
-    rows = run_tasks(tasks, args.jobs, progress)
-    wall = time.monotonic() - t0
     from brdct_common.provenance import run_provenance
     try:
-        prov = run_provenance()
+        prov = run_provenance()    # at the start: the code the workers load
     except Exception as exc:       # provenance is a record, not a precondition
         prov = {"error": f"{type(exc).__name__}: {exc}"}
+    rows = run_tasks(tasks, args.jobs, progress)
+    wall = time.monotonic() - t0
     config = {"grid": {"mu_model_error": grid.mu_model_error, "mu_scale": grid.mu_scale,
                        "disk_temp_c": grid.disk_temp_c}, "scenarios": list(args.scenarios),
               "variants": list(args.variants), "jobs": args.jobs, "wall_time_s": wall,
