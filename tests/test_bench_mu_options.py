@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import pytest
 
+from plant_sim.bench import Bench
+from plant_sim.params import load_variant
 from plant_sim.scenarios import SCENARIO_NAMES, make_scenario
 from tools.cli.bench import main as bench_main
 from tools.cli.brdct import main as brdct_main
@@ -43,20 +45,7 @@ def test_every_scenario_carries_both_injections(name):
     sc = make_scenario(name, mu_model_error=0.3, mu_physical_scale=0.8)
     assert sc.mu_model_error == pytest.approx(0.3) and sc.mu_physical_scale == pytest.approx(0.8)
 
-    class _F:
-        scale = 1.0
-
-    class _B:                                   # the bench attributes Scenario.start touches
-        friction1, friction2 = _F(), _F()
-        brake_cmd = 0.0
-
-        class params:
-            class road_load:
-                brake_torque_max = 3000.0
-
-        def set_disk_temperature(self, clutch, temp):
-            pass
-    b = _B()
+    b = Bench(load_variant("brdct"))
     sc.start(b)
     assert sc.requests.mu_model_error == pytest.approx(0.3)       # -> BENCH_SCENARIO_CTRL.MuModelError
     assert b.friction1.scale == pytest.approx(0.8) and b.friction2.scale == pytest.approx(0.8)

@@ -76,7 +76,8 @@ def main(argv=None) -> int:
         print(f"brdct bench: unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}", file=sys.stderr)
         return 2
     if args.scenario != "tieup" and args.tieup_protocol != "paper":
-        print(f"brdct bench: --tieup-protocol applies to scenario 'tieup' only, not {args.scenario!r}",
+        print(f"brdct bench: --tieup-protocol values other than 'paper' apply to scenario 'tieup' only, "
+              f"not {args.scenario!r}",
               file=sys.stderr)
         return 2
     # the plant's own scenario rules (MuModelError's DBC range, the physical mu scale, the start
