@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from brdct_common.paramfile import ParamError
-from plant_sim.params import load_bench_params, load_variant
+from plant_sim.params import VARIANT_FILES, load_bench_params, load_variant
 from plant_sim.power_source import EngineLikeSource
 from tools.analysis.drive_away import LOCKUP_JERK_LIMIT_MPS3, RPM, analyse_drive_away
 from tools.run.inprocess import InProcessBench
@@ -100,8 +100,7 @@ def test_engine_request_lag_and_no_motoring():
 
 
 def test_engine_section_is_validated_on_load(tmp_path):
-    src = load_bench_params.__module__  # noqa: F841 (documentation: plant_sim.params)
-    text = open("params/bench_brdct.toml").read()
+    text = open(VARIANT_FILES["brdct"]).read()
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace("stall_speed_rad_s = 30.0", "stall_speed_rad_s = 90.0"))
     with pytest.raises(ParamError, match=r"engine_like_source\].*idle_speed_rad_s"):
