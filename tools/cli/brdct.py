@@ -19,6 +19,7 @@ COMMANDS = {
     "sweep": ("tools.analysis.sweep", "Monte-Carlo sweep of tie-up / up-shift scenarios"),
     "convert": ("tools.analysis.convert", "a run's CAN recording as ASC, BLF, MF4 or decoded CSV"),
     "dbc": ("tools.design.dbc_export", "the DBC as ARXML, KCD, SYM or XLSX (canmatrix), with what each loses"),
+    "envelope": ("tools.analysis.envelope", "robustness envelope: mu model error x mu scale x disk temperature grid"),
     "faults": ("tools.analysis.fault_campaign", "fault campaign table"),
     "benchmark": ("tools.benchmarks.benchmark", "benchmarks: firmware, plant, codec, unix-bus, endurance"),
 }
