@@ -92,11 +92,19 @@ def run_case(variant: str, err: float, scale: float, temp_c: float, force_error:
         _force_error(bench.app, err)
     sc.start(bench.plant.bench)
     mu_seen = []
+    flare = 0.0          # max w_ps - w_c1 [rad/s] in the up-shift's torque/inertia phase
+    td_min = math.inf    # min drive-shaft torque during the up-shift [Nm] (tie-up: negative)
     try:
         while bench.step():
             b = bench.plant.bench
             if bench.tick % 200 == 0 and abs(b.T_c2) > 5.0 and abs(b.w_ps - b.i2 * b.w_d) > 2.0:
                 mu_seen.append(b.mu2)
+            if sc.requests.request == 3 and math.isnan(sc.t_up_done):
+                ph = sc.phases_seen[-1] if sc.phases_seen else -1
+                if ph in (4, 5):
+                    d = b.w_ps - b.i1 * b.w_d
+                    flare = d if d > flare else flare
+                    td_min = b.T_d if b.T_d < td_min else td_min
         summary = bench.plant.finish(bench.tick, None, 0.0)
     finally:
         bench.close()
@@ -106,7 +114,7 @@ def run_case(variant: str, err: float, scale: float, temp_c: float, force_error:
             "up_shift_s": sc.t_shift_end - sc.t_shift_start if up_ok else math.nan,
             "down_ok": bool(summary["success"]) and up_ok,
             "down_shift_s": summary["sim_time_s"] - sc.t_up_done if up_ok else math.nan,
-            "reason": summary["reason"],
+            "reason": summary["reason"], "up_flare_rad_s": flare, "up_Td_min_Nm": td_min,
             "mu_bench_slip_mean": sum(mu_seen) / len(mu_seen) if mu_seen else math.nan}
 
 
@@ -120,14 +128,14 @@ def main(argv=None) -> int:
     variants = ("brdct", "conventional") if args.variant == "both" else (args.variant,)
     rows = []
     print(f"{'variant':13s} {'err':>5s} {'scale':>5s} {'T_C':>4s} {'mu@slip':>7s} {'up':>4s} {'t_up':>6s} "
-          f"{'down':>4s} {'t_down':>6s}  reason")
+          f"{'down':>4s} {'t_down':>6s} {'flare':>6s} {'Td_min':>7s}  reason")
     for v in variants:
         for err, scale, temp in CASES:
             r = run_case(v, err, scale, temp, args.force_error)
             rows.append(r)
             print(f"{v:13s} {err:+5.2f} {scale:5.2f} {temp:4.0f} {r['mu_bench_slip_mean']:7.3f} "
                   f"{'ok' if r['up_ok'] else 'FAIL':>4s} {r['up_shift_s']:6.3f} "
-                  f"{'ok' if r['down_ok'] else 'FAIL':>4s} {r['down_shift_s']:6.3f}  {r['reason']}", flush=True)
+                  f"{'ok' if r['down_ok'] else 'FAIL':>4s} {r['down_shift_s']:6.3f} {r['up_flare_rad_s']:6.2f} {r['up_Td_min_Nm']:7.1f}  {r['reason']}", flush=True)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=1)
