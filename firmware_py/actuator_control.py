@@ -19,7 +19,8 @@ Modes (``ActuatorMode``):
     N^-1 and the kinematics give the target release travel; PID position loop + force
     feed-forward (eq 10: F_a = N + F_s).
   * "position_mu" (both variants): N* = |T*| / (mu_model (1 + MuModelError) R_c) -> target
-    position, as above. This is how the tie-up experiment injects mu uncertainty into the actuator
+    position, as above. Both mu-based models multiply their mu by ``mu_factor``, the online
+    adaptation's estimate of mu_true / mu_model (1.0 = the calibration; mu_adaptation.py). This is how the tie-up experiment injects mu uncertainty into the actuator
     model (sec 3.4). MuModelError also scales the table mu of "eq34"; it has no effect on "mu_free".
   * |T*| < torque_zero: standby just before the kiss point.
 - POSITION: release-travel target [m] (experiments, kiss point), PID + force feed-forward.
@@ -119,6 +120,7 @@ class ClutchActuatorController:
         # state
         self.mode = _OPEN
         self.mu_model_error = 0.0
+        self.mu_factor = 1.0          # online mu adaptation (mu_adaptation.py): mu_true / mu_model
         self.torque_target = 0.0
         self.torque_ref = 0.0
         self.force_target = 0.0
@@ -181,6 +183,13 @@ class ClutchActuatorController:
             raise ValueError(f"MuModelError must lie in [-0.9, 0.9], got {relative_error!r}")
         self.mu_model_error = relative_error
 
+    def model_mu(self) -> float:
+        """The mu this controller's mu-based model assumes at the measured position, before the
+        online adaptation: the eq 34 table (eq34) or mu_model (position_mu, and the mu-based
+        models of the BR-DCT), times (1 + MuModelError). The adaptation observes mu_true / this."""
+        mu = self.observer.mu_table_value if self._inv == _INV_EQ34 else self.mu_model
+        return mu * (1.0 + self.mu_model_error)
+
     def modelled_torque(self) -> float:
         """Clutch torque magnitude [Nm] this controller's mu-based model believes at the measured
         position: mu (1 + MuModelError) R_c N(theta) with the model's mu (position_mu: mu_model;
@@ -190,7 +199,7 @@ class ClutchActuatorController:
         if self._inv == _INV_MU_FREE:
             return obs.T_mufree
         mu = self.mu_model if self._inv == _INV_POSITION_MU else obs.mu_table_value
-        return self.maps.torque_eq34(mu * (1.0 + self.mu_model_error), obs.N)
+        return self.maps.torque_eq34(mu * (1.0 + self.mu_model_error) * self.mu_factor, obs.N)
 
     @property
     def driver_mode(self) -> int:
@@ -442,9 +451,9 @@ class ClutchActuatorController:
             return f
         # mu-based inverse models: torque -> normal force -> position
         if self._inv == _INV_EQ34:
-            mu = self._mu_tab_target * (1.0 + self.mu_model_error)
+            mu = self._mu_tab_target * (1.0 + self.mu_model_error) * self.mu_factor
         else:
-            mu = self.mu_model * (1.0 + self.mu_model_error)
+            mu = self.mu_model * (1.0 + self.mu_model_error) * self.mu_factor
         n_star = m.normal_force_eq34(mag, mu)
         q_star = m.q_from_normal_force(n_star)
         x_star = m.travel_from_q(q_star)

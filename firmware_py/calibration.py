@@ -193,6 +193,31 @@ class DisturbanceObserverCalibration:
 
 
 @dataclass(frozen=True)
+class ClosedLoopCalibration:
+    """The robust shift controller ([closed_loop], docs/control.md): part-friction compensation of
+    the eq-15 loop, the slip guard of the torque and inertia phases, online mu adaptation. All
+    of it is off in the tie-up experiment (paper protocol, ``control.Control._select_models``)."""
+
+    enabled: bool                       # master switch (outside the tie-up experiment)
+    part_friction_dob: bool             # force-sensor DOB in the torque loops (limit-cycle fix)
+    guard_enabled: bool
+    guard_flare_slip_rad_s: float       # w_ps above the off-going (up) / on-coming (down) shaft
+    guard_tieup_decel_rad_s2: float     # PS deceleration with both clutches loaded
+    guard_loaded_torque_Nm: float       # "loaded": |T_est| above this
+    guard_confirm_ticks: int            # consecutive ticks before a detection
+    guard_flare_gain_Nm_per_rad_s: float
+    guard_max_correction_Nm: float
+    guard_decay_Nm_per_s: float         # corrections fade at this rate once the condition clears
+    mu_adapt_enabled: bool
+    mu_adapt_gain_per_s: float          # first-order approach of the factor to the observation
+    mu_adapt_rate_per_s: float          # |d factor / dt| limit
+    mu_adapt_factor_min: float          # bounds of mu_true / mu_model
+    mu_adapt_factor_max: float
+    mu_adapt_min_slip_rad_s: float      # observe only while slipping at least this fast ...
+    mu_adapt_min_torque_Nm: float       # ... and carrying at least this torque
+
+
+@dataclass(frozen=True)
 class FirmwareCalibration:
     """The whole firmware calibration of one variant (both clutches)."""
 
@@ -205,6 +230,7 @@ class FirmwareCalibration:
     observer: ObserverCalibration
     control: ControlCalibration
     disturbance_observer: DisturbanceObserverCalibration
+    closed_loop: ClosedLoopCalibration
 
     def touch_point_q(self, clutch_index: int) -> float:
         """Touch (kiss) point of clutch 1 or 2 in the pack coordinate q."""
@@ -403,16 +429,30 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.nonnegative("min_force_N"), s.positive("e_max", maximum=0.9))
     s.finish(ignore=("enabled",))
 
+    s = Section(data, source, "closed_loop")
+    closed = ClosedLoopCalibration(
+        _boolean(s, "enabled"), _boolean(s, "part_friction_dob"), _boolean(s, "guard_enabled"),
+        s.positive("guard_flare_slip_rad_s"), s.positive("guard_tieup_decel_rad_s2"),
+        s.positive("guard_loaded_torque_Nm"), s.integer("guard_confirm_ticks", minimum=1, maximum=40),
+        s.nonnegative("guard_flare_gain_Nm_per_rad_s"), s.nonnegative("guard_max_correction_Nm"),
+        s.positive("guard_decay_Nm_per_s"), _boolean(s, "mu_adapt_enabled"),
+        s.nonnegative("mu_adapt_gain_per_s"), s.nonnegative("mu_adapt_rate_per_s"),
+        s.positive("mu_adapt_factor_min", maximum=1.0), s.positive("mu_adapt_factor_max", maximum=5.0),
+        s.positive("mu_adapt_min_slip_rad_s"), s.positive("mu_adapt_min_torque_Nm"))
+    s.finish(ignore=("enabled", "part_friction_dob", "guard_enabled", "mu_adapt_enabled"))
+    if closed.mu_adapt_factor_max < 1.0:
+        raise s.error("mu_adapt_factor_max", f"must be >= 1 (the calibration itself), got {closed.mu_adapt_factor_max}")
+
     if "provenance" in data:
         _check_provenance(data["provenance"], source)
 
     for name in data:
         if name not in ("variant", "pack", "encoder", "actuator", "friction_model", "observer",
-                        "control", "disturbance_observer", "provenance"):
+                        "control", "disturbance_observer", "closed_loop", "provenance"):
             raise CalibrationError(f"{source}: [{name}]: unknown section")
 
     return FirmwareCalibration(source, variant, pack, encoder, actuator, friction, observer,
-                               control, dob)
+                               control, dob, closed)
 
 
 PROVENANCE_REQUIRED = ("generated_by", "procedure_version", "date_utc", "bench_params_sha256")

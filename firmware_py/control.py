@@ -8,6 +8,13 @@
   (sec 3.4), each clutch's role (phase machine output) -> its command, the PS command, then the
   inverse actuator model and the force/position loops -> motor currents.
 
+The robust controller (issue 11, docs/control.md; calibration [closed_loop]) adds, outside the
+tie-up experiment only: the slip guard (slip_guard.py) and the online mu adaptation
+(mu_adaptation.py), both run at the start of the shift-control stage, and the part-friction
+disturbance observer in the eq-15 loops (estimation stage). The switch is in
+:meth:`Control._select_models`. The torque loops of the BR-DCT close on eq 15 in every torque
+command (actuator_control.py, "mu_free"), with or without it.
+
 The per-role clutch commands are methods bound once at start-up into a list indexed by
 ``ClutchRole`` (checked complete, like the phase machine's tables); the same for ``PsRole``.
 """
@@ -16,9 +23,11 @@ from __future__ import annotations
 from .actuator_control import ClutchActuatorController
 from .calibration import FirmwareCalibration
 from .generated.dbc_values import ActuatorDriverMode, ExperimentId, PsMode, TieupProtocol
+from .mu_adaptation import MuAdaptation
 from .phases import ClutchRole, Phase, PsRole
 from .reference_planner import DriveTorqueReferencePlanner, SlipReferencePlanner
 from .shift_controller import HinfCoefficients, HinfShiftController
+from .slip_guard import SlipGuard
 from .strategy import ShiftStrategy
 from .tick_state import TIEUP_LEGACY, TIEUP_OFF, TIEUP_PAPER, TickState
 
@@ -108,6 +117,17 @@ class Control:
         self._hinf_step = self.hinf.step
         self._slip_sample = self.slip_plan.sample
         self._slip_rate = self.slip_plan.sample_rate
+        # robust controller (off in the tie-up experiment: _select_models)
+        cl = cal.closed_loop
+        self._closed_enabled = cl.enabled
+        self._closed_dob = cl.enabled and cl.part_friction_dob
+        self.guard = SlipGuard(cal, strategy.J_ps, tick_s)
+        # only the variant's own controllers adapt; act2_mu is the tie-up experiment's model
+        self.mu_adapt = MuAdaptation(cal, strategy.J_ps, tick_s, (self.act1,), (self.act2,),
+                                     estimation.pack1, estimation.pack2)
+        self._tb = estimation.tb_est              # its filtered PS acceleration (guard, adaptation)
+        self._guard_update = self.guard.update
+        self._adapt_update = self.mu_adapt.update
 
     # ------------------------------------------------------------------ references
     def references(self, st: TickState) -> None:
@@ -149,6 +169,20 @@ class Control:
         """Inertia phase: planned references and the H-inf controller (sec 3.2.2) for up-shifts;
         for power-on down-shifts a PS speed raise (the H-inf design is for the clutch-2 up-shift
         plant of eq 27): T_ps = T_c,off + J_ps (d slip_ref/dt + w_b (slip_ref - slip))."""
+        # robust controller: slip guard and mu adaptation from this tick's estimates
+        a_ps = self._tb.a_ps
+        closed = st.closed_loop
+        self._guard_update(st, a_ps, closed)
+        self._adapt_update(st, a_ps, closed)
+        g = self.guard
+        st.guard_flags = g.flags
+        st.guard_on_Nm = g.on_add_Nm
+        st.guard_off_Nm = g.off_sub_Nm
+        ad = self.mu_adapt
+        st.mu_factor1 = ad.k1
+        st.mu_factor2 = ad.k2
+        st.mu_obs1 = ad.mu_obs1
+        st.mu_obs2 = ad.mu_obs2
         pout = st.pout
         if pout.phase != _PH_IP:
             return
@@ -250,9 +284,25 @@ class Control:
         e = err if tie else 0.0
         st.tieup_mu_error = e
         self.act2_mu.set_mu_model_error(e)
-        e_off = e if tieup == TIEUP_LEGACY else 0.0
+        if tie:
+            e_off = e if tieup == TIEUP_LEGACY else 0.0
+        else:
+            # outside the tie-up experiment MuModelError (when sent) is in every mu-based model
+            # of the variant's own controllers (eq 34; on the BR-DCT the mu-based clamp sizing)
+            e_off = err if -0.9 <= err <= 0.9 else 0.0
         self.act1.set_mu_model_error(e_off)
         self.act2.set_mu_model_error(e_off)
+        # THE SWITCH of the robust controller (issue 11): never in the tie-up experiment, whatever
+        # its protocol, so that experiment keeps the paper's conditions (sec 3.4: no compensation,
+        # no inertia-phase control) and its figures stay those of the paper's protocol: no slip
+        # guard, no mu adaptation (calibration mu in every model), no part-friction DOB.
+        closed = self._closed_enabled and st.experiment_id != EXP_TIEUP
+        st.closed_loop = closed
+        st.closed_loop_dob = closed and self._closed_dob
+        if closed:
+            self.mu_adapt.restore_models()
+        else:
+            self.mu_adapt.reset_models()
 
     # --- clutch commands by role (CLUTCH_COMMANDS); all take (state, controller, on-coming?, phase time)
     def _cmd_open(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool, pt: float) -> None:
@@ -272,7 +322,8 @@ class Control:
 
     def _cmd_ramp_up(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool, pt: float) -> None:
         r = pt / self._tp_ramp_s
-        t = st.pin.driver_torque_Nm * (r if r < 1.0 else 1.0)
+        # + the slip guard's flare correction (0 unless the robust controller detected a flare)
+        t = st.pin.driver_torque_Nm * (r if r < 1.0 else 1.0) + st.guard_on_Nm
         st.T_on_target = t
         if st.pout.shift_direction < 0:
             # down-shift: the on-coming clutch is synchronised (locked); its pack ramps the
@@ -290,15 +341,20 @@ class Control:
             ctrl.maps.command_hold(ctrl, st.T_hold_off)
             return
         r = pt / self._tp_ramp_s
+        # - the slip guard's tie-up correction (0 unless the robust controller detected a tie-up)
         t = st.T_off0 * (1.0 - (r if r < 1.0 else 1.0))
+        sub = st.guard_off_Nm
+        if sub > 0.0:
+            t = t - sub if t > sub else 0.0
         st.T_off_target = t
         ctrl.set_torque(t)
 
     def _cmd_inertia(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool, pt: float) -> None:
+        add = st.guard_on_Nm if is_oncoming else 0.0     # slip guard: flare correction
         if st.inertia_control:
-            ctrl.set_torque(self.hinf.T_c2_cmd if is_oncoming else 0.0)
+            ctrl.set_torque(self.hinf.T_c2_cmd + add if is_oncoming else 0.0)
         else:
-            ctrl.set_torque((1.0 + self._ip_margin) * st.pin.driver_torque_Nm)
+            ctrl.set_torque((1.0 + self._ip_margin) * st.pin.driver_torque_Nm + add)
 
     def _cmd_slip_hold(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool,
                        pt: float) -> None:

@@ -49,7 +49,9 @@ class Estimation:
         enc1 = st.enc1
         enc2 = st.enc2
         dt = self.dt
-        if st.use_dob:
+        # BENCH_SCENARIO_CTRL.DisturbanceObserver, or the robust controller's part-friction
+        # compensation of the eq-15 loops (control.Control._select_models; off in the tie-up)
+        if st.use_dob or st.closed_loop_dob:
             if not self._dob_on:
                 # enabled now: start from the measured force (e_hat = 0, so the switch is
                 # bumpless); while disabled the observers are not run at all (cost, not state)

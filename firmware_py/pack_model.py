@@ -214,6 +214,7 @@ class BallRampPackModel(PackModel):
         self.self_lock_mu = self.rb_tan / self.R_c
         self._hold_torque = math.nan       # hold_force cache (NaN never matches)
         self._hold_q_touch = math.nan
+        self._hold_mu = math.nan
         self._hold_force = 0.0
 
     # --- maps ---------------------------------------------------------------------------
@@ -292,15 +293,16 @@ class BallRampPackModel(PackModel):
         N = T / (mu R_c) (eq 34 inverse), F_a = (N + G_s F_s) / G at the q where the cushion gives N.
 
         The clamp is commanded every tick of ENGAGED with the same torque: the last result is
-        kept (keyed by the torque and the touch point, which the adaptation may move), so the
+        kept (keyed by the torque, the touch point and mu_hold, which the adaptations may move), so the
         12 Newton steps of N^-1 run only when the target changes. Same value, bit for bit."""
-        if torque_Nm == self._hold_torque and self.q_touch == self._hold_q_touch:
+        mu = self.mu_hold          # the mu adaptation may lower it (mu_adaptation.py)
+        if torque_Nm == self._hold_torque and self.q_touch == self._hold_q_touch and mu == self._hold_mu:
             return self._hold_force
-        mu = self.mu_hold
         q = self.q_from_normal_force(self.normal_force_eq34(torque_Nm, mu))
         f = self.actuator_force_model(q, mu) / self.force_lever
         self._hold_torque = torque_Nm
         self._hold_q_touch = self.q_touch
+        self._hold_mu = mu
         self._hold_force = f
         return f
 

@@ -46,6 +46,9 @@ class TickState:
         # actuator control (tie-up selection, clutch targets, PS command, currents)
         "tieup", "tieup_mu_error", "T_on_target", "T_off_target", "T_ps_cmd", "ps_mode",
         "ps_speed_cmd", "i1_cmd", "i2_cmd", "m1", "m2", "commanding",
+        # robust controller (control.Control: latched with the tie-up selection; slip guard, mu adaptation)
+        "closed_loop", "closed_loop_dob", "mu_factor1", "mu_factor2", "mu_obs1", "mu_obs2",
+        "guard_flags", "guard_on_Nm", "guard_off_Nm",
         # loop health (written by the process loop, shown on TCU_DIAG)
         "rt_flags", "overruns", "lateness_max_s", "compute_max_s", "compute_us",
     )
@@ -101,6 +104,15 @@ class TickState:
         self.m1 = 0
         self.m2 = 0
         self.commanding = False         # actuators under closed-loop control last tick
+        self.closed_loop = False        # robust controller in effect (never in the tie-up experiment)
+        self.closed_loop_dob = False    # part-friction DOB in the eq-15 loops (robust controller)
+        self.mu_factor1 = 1.0           # mu adaptation: mu_true / mu_model per clutch
+        self.mu_factor2 = 1.0
+        self.mu_obs1 = 0.0              # this tick's mu observation (0: none)
+        self.mu_obs2 = 0.0
+        self.guard_flags = 0            # slip guard: 1 flare, 2 tie-up
+        self.guard_on_Nm = 0.0          # slip guard: on-coming torque added [Nm]
+        self.guard_off_Nm = 0.0         # slip guard: off-going torque removed [Nm]
         self.rt_flags = 0
         self.overruns = 0
         self.lateness_max_s = 0.0
@@ -121,6 +133,9 @@ LOG_COLUMNS: tuple[tuple[str, attrgetter], ...] = tuple((name, attrgetter(path))
     ("T_ps_cmd", "T_ps_cmd"), ("ps_mode", "ps_mode"), ("i1_cmd", "i1_cmd"), ("i2_cmd", "i2_cmd"),
     ("hinf_T_ps", "hinf_T_ps"), ("hinf_T_c2", "hinf_T_c2"), ("w_ps", "pin.w_ps"), ("w_c1", "pin.w_c1"),
     ("w_c2", "pin.w_c2"), ("compute_us", "compute_us"), ("T_off_tb", "T_off_tb"),
+    ("closed_loop", "closed_loop"), ("mu_factor1", "mu_factor1"), ("mu_factor2", "mu_factor2"),
+    ("mu_obs1", "mu_obs1"), ("mu_obs2", "mu_obs2"), ("guard_flags", "guard_flags"),
+    ("guard_on_Nm", "guard_on_Nm"), ("guard_off_Nm", "guard_off_Nm"),
 ))
 LOG_COLUMN_NAMES: tuple[str, ...] = tuple(name for name, _ in LOG_COLUMNS)
 

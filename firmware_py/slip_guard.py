@@ -1,0 +1,131 @@
+"""Slip guard of the torque and inertia phases (issue 11, sec 1): flare and tie-up detected from
+the speeds within a few ticks, and corrected on the clutch commands. Both variants; it needs no
+torque measurement, so it also catches what a mu-model error does to the conventional pack.
+
+Detection (``guard_confirm_ticks`` consecutive ticks, 1.5 ms with the shipped calibration):
+
+- flare: the power source runs away above the clutch that should hold it,
+  w_ps - w_ref > ``guard_flare_slip_rad_s``, with w_ref the off-going clutch's shaft in an
+  up-shift (torque and inertia phase: the on-coming clutch carries too little while the
+  off-going one lets go) and the on-coming shaft in the torque phase of a power-on down-shift
+  (synchronised there; the inertia phase of a down-shift raises w_ps on purpose: not guarded);
+- tie-up: the power source decelerates, dw_ps/dt < -``guard_tieup_decel_rad_s2``, while both
+  clutch torque estimates exceed ``guard_loaded_torque_Nm`` (torque phase only: in the
+  inertia phase of an up-shift the PS decelerates by design with the off-going clutch open).
+  dw_ps/dt is the off-going torque estimator's 20 Hz filtered PS acceleration.
+
+Correction (bounded by ``guard_max_correction_Nm``, fading at ``guard_decay_Nm_per_s`` once the
+condition clears):
+
+- flare: the on-coming torque target is raised by gain * (w_ps - w_ref) (``on_add_Nm``);
+- tie-up: the off-going torque target is lowered by J_ps |dw_ps/dt| (``off_sub_Nm``), the
+  torque the PS shaft is short of (eq 17 with both clutches).
+
+Detection counts and the first detection time of each kind are kept for the logs and tests.
+``update`` is allocation-free.
+"""
+from __future__ import annotations
+
+from .calibration import FirmwareCalibration
+from .phases import Phase
+
+_PH_TP = int(Phase.TORQUE_PHASE)
+_PH_IP = int(Phase.INERTIA_PHASE)
+
+FLAG_FLARE = 1
+FLAG_TIEUP = 2
+
+
+class SlipGuard:
+    """Flare/tie-up guard; outputs ``on_add_Nm``, ``off_sub_Nm``, ``flags``."""
+
+    def __init__(self, cal: FirmwareCalibration, J_ps_kgm2: float, tick_s: float):
+        c = cal.closed_loop
+        self.enabled = c.enabled and c.guard_enabled
+        self.flare_slip = c.guard_flare_slip_rad_s
+        self.tieup_decel = c.guard_tieup_decel_rad_s2
+        self.loaded = c.guard_loaded_torque_Nm
+        self.confirm = c.guard_confirm_ticks
+        self.gain = c.guard_flare_gain_Nm_per_rad_s
+        self.max_corr = c.guard_max_correction_Nm
+        self.decay_dt = c.guard_decay_Nm_per_s * tick_s
+        self.J_ps = J_ps_kgm2
+        self.on_add_Nm = 0.0
+        self.off_sub_Nm = 0.0
+        self.flags = 0
+        self._n_flare = 0
+        self._n_tieup = 0
+        self.flare_detections = 0           # rising edges since start-up
+        self.tieup_detections = 0
+        self.first_flare_t = -1.0           # time of the first detection [s] (-1: none)
+        self.first_tieup_t = -1.0
+
+    def update(self, st, a_ps: float, active: bool) -> None:
+        """One tick after the estimate stage; ``active`` False (tie-up experiment) clears all."""
+        pout = st.pout
+        phase = pout.phase
+        if not (active and self.enabled and st.sensors_valid and (phase == _PH_TP or phase == _PH_IP)):
+            self.on_add_Nm = 0.0
+            self.off_sub_Nm = 0.0
+            self.flags = 0
+            self._n_flare = 0
+            self._n_tieup = 0
+            return
+        pin = st.pin
+        up = pout.shift_direction > 0
+        flare_slip = 0.0
+        guarded = up or phase == _PH_TP
+        if guarded:
+            if up:
+                w_ref = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
+            else:
+                w_ref = pin.w_c1 if pout.oncoming == 1 else pin.w_c2
+            flare_slip = pin.w_ps - w_ref
+        if guarded and flare_slip > self.flare_slip:
+            self._n_flare += 1
+        else:
+            self._n_flare = 0
+        t_on = st.T1_est if pout.oncoming == 1 else st.T2_est
+        t_off = st.T1_est if pout.offgoing == 1 else st.T2_est
+        loaded = self.loaded
+        if (phase == _PH_TP and a_ps < -self.tieup_decel
+                and (t_on > loaded or t_on < -loaded) and (t_off > loaded or t_off < -loaded)):
+            self._n_tieup += 1
+        else:
+            self._n_tieup = 0
+        flags = 0
+        lim = self.max_corr
+        dec = self.decay_dt
+        if self._n_flare >= self.confirm:
+            flags |= FLAG_FLARE
+            want = self.gain * flare_slip
+            on = want if want < lim else lim
+            if on < self.on_add_Nm:               # hold the largest correction, fade slowly
+                on = self.on_add_Nm - dec if self.on_add_Nm - dec > on else on
+            self.on_add_Nm = on
+        else:
+            on = self.on_add_Nm - dec
+            self.on_add_Nm = on if on > 0.0 else 0.0
+        if self._n_tieup >= self.confirm:
+            flags |= FLAG_TIEUP
+            want = -self.J_ps * a_ps
+            off = want if want < lim else lim
+            if off < self.off_sub_Nm:
+                off = self.off_sub_Nm - dec if self.off_sub_Nm - dec > off else off
+            self.off_sub_Nm = off
+        else:
+            off = self.off_sub_Nm - dec
+            self.off_sub_Nm = off if off > 0.0 else 0.0
+        prev = self.flags
+        if flags & FLAG_FLARE and not prev & FLAG_FLARE:
+            self.flare_detections += 1
+            if self.first_flare_t < 0.0:
+                self.first_flare_t = st.t
+        if flags & FLAG_TIEUP and not prev & FLAG_TIEUP:
+            self.tieup_detections += 1
+            if self.first_tieup_t < 0.0:
+                self.first_tieup_t = st.t
+        self.flags = flags
+
+
+__all__ = ["SlipGuard", "FLAG_FLARE", "FLAG_TIEUP"]
