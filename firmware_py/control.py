@@ -161,7 +161,10 @@ class Control:
             share = s.J_v / (s.J_v + s.J_out + i_on * i_on * s.J_ps)
             td_end = pin.driver_torque_Nm * i_on * share
             self.td_plan.start(st.Td_est, td_end, 0.0, dur)
-            T_on_now = st.T_on_target
+            # bumpless from the on-coming command in effect, without the slip guard's flare
+            # correction (the H-inf takes the slip over; the correction stops here)
+            T_on_now = st.T_on_target - st.guard_on_Nm
+            self.guard.on_add_Nm = 0.0
             self.hinf.enter(slip, st.Td_est, st.T_ps_cmd, T_on_now, pin.driver_torque_Nm, T_on_now)
 
     # ------------------------------------------------------------------ shift control
@@ -172,7 +175,7 @@ class Control:
         # robust controller: slip guard and mu adaptation from this tick's estimates
         a_ps = self._tb.a_ps
         closed = st.closed_loop
-        self._guard_update(st, a_ps, closed)
+        self._guard_update(st, closed)
         self._adapt_update(st, a_ps, closed)
         g = self.guard
         st.guard_flags = g.flags
@@ -342,7 +345,9 @@ class Control:
             return
         r = pt / self._tp_ramp_s
         # - the slip guard's tie-up correction (0 unless the robust controller detected a tie-up)
-        t = st.T_off0 * (1.0 - (r if r < 1.0 else 1.0))
+        # slip guard: a flare holds the off-going clutch back as well (its share of the
+        # correction), a tie-up takes torque off it
+        t = st.T_off0 * (1.0 - (r if r < 1.0 else 1.0)) + st.guard_on_Nm
         sub = st.guard_off_Nm
         if sub > 0.0:
             t = t - sub if t > sub else 0.0
@@ -352,7 +357,8 @@ class Control:
     def _cmd_inertia(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool, pt: float) -> None:
         add = st.guard_on_Nm if is_oncoming else 0.0     # slip guard: flare correction
         if st.inertia_control:
-            ctrl.set_torque(self.hinf.T_c2_cmd + add if is_oncoming else 0.0)
+            # the H-inf slip loop corrects a flare itself (slip_guard.py): no second correction
+            ctrl.set_torque(self.hinf.T_c2_cmd if is_oncoming else 0.0)
         else:
             ctrl.set_torque((1.0 + self._ip_margin) * st.pin.driver_torque_Nm + add)
 

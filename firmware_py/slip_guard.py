@@ -9,17 +9,26 @@ Detection (``guard_confirm_ticks`` consecutive ticks, 1.5 ms with the shipped ca
   up-shift (torque and inertia phase: the on-coming clutch carries too little while the
   off-going one lets go) and the on-coming shaft in the torque phase of a power-on down-shift
   (synchronised there; the inertia phase of a down-shift raises w_ps on purpose: not guarded);
-- tie-up: the power source decelerates, dw_ps/dt < -``guard_tieup_decel_rad_s2``, while both
-  clutch torque estimates exceed ``guard_loaded_torque_Nm`` (torque phase only: in the
-  inertia phase of an up-shift the PS decelerates by design with the off-going clutch open).
-  dw_ps/dt is the off-going torque estimator's 20 Hz filtered PS acceleration.
+- tie-up (torque phase of an up-shift, where both clutches are loaded; in a power-on
+  down-shift the off-going clutch slips forward through the torque phase and cannot drag): the on-coming clutch carries more than
+  ``guard_loaded_torque_Nm`` and the clutch that holds the PS carries less than
+  -``guard_loaded_torque_Nm``: the PS decelerates more than T_ps - T_on explains, i.e. the two
+  clutches fight (eq 17 with both clutches: J_ps dw_ps/dt = T_ps - T_on - T_off). The signed
+  torque of the holding clutch is eq 15 on the BR-DCT and the torque balance of the PS shaft
+  (offgoing_torque_estimator: T_ps,cmd - J_ps (dw_ps/dt)_f - T_on,model) on the conventional
+  pack. The PS acceleration alone is no tie-up signature: with the off-going clutch locked the
+  PS follows the drive line's shuffle (-90 rad/s^2 in a nominal torque phase on the bench), and
+  only while the holding clutch is locked, |w_ps - w_ref| < ``guard_lock_slip_rad_s``, is its
+  torque a drag (a slipping clutch's sign follows its slip).
 
 Correction (bounded by ``guard_max_correction_Nm``, fading at ``guard_decay_Nm_per_s`` once the
 condition clears):
 
 - flare: the on-coming torque target is raised by gain * (w_ps - w_ref) (``on_add_Nm``);
-- tie-up: the off-going torque target is lowered by J_ps |dw_ps/dt| (``off_sub_Nm``), the
-  torque the PS shaft is short of (eq 17 with both clutches).
+- tie-up: the holding clutch's torque target is lowered by its negative torque (``off_sub_Nm``).
+
+In the inertia phase of an up-shift under the H-inf controller the flare is detected and logged
+but not corrected: the H-inf slip loop is the correction there (a second one would fight it).
 
 Detection counts and the first detection time of each kind are kept for the logs and tests.
 ``update`` is allocation-free.
@@ -43,13 +52,15 @@ class SlipGuard:
         c = cal.closed_loop
         self.enabled = c.enabled and c.guard_enabled
         self.flare_slip = c.guard_flare_slip_rad_s
-        self.tieup_decel = c.guard_tieup_decel_rad_s2
         self.loaded = c.guard_loaded_torque_Nm
+        self.lock_slip = c.guard_lock_slip_rad_s
         self.confirm = c.guard_confirm_ticks
         self.gain = c.guard_flare_gain_Nm_per_rad_s
         self.max_corr = c.guard_max_correction_Nm
         self.decay_dt = c.guard_decay_Nm_per_s * tick_s
         self.J_ps = J_ps_kgm2
+        self.mu_free = cal.pack.self_lock_mu != float("inf")    # the pack has eq 15 (ball ramp)
+        self.t_hold = 0.0
         self.on_add_Nm = 0.0
         self.off_sub_Nm = 0.0
         self.flags = 0
@@ -60,7 +71,7 @@ class SlipGuard:
         self.first_flare_t = -1.0           # time of the first detection [s] (-1: none)
         self.first_tieup_t = -1.0
 
-    def update(self, st, a_ps: float, active: bool) -> None:
+    def update(self, st, active: bool) -> None:
         """One tick after the estimate stage; ``active`` False (tie-up experiment) clears all."""
         pout = st.pout
         phase = pout.phase
@@ -73,23 +84,24 @@ class SlipGuard:
             return
         pin = st.pin
         up = pout.shift_direction > 0
-        flare_slip = 0.0
+        # the reference shaft: the clutch that holds the PS in this phase (the off-going one in an
+        # up-shift, the synchronised on-coming one in the torque phase of a down-shift)
+        if up:
+            w_ref = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
+        else:
+            w_ref = pin.w_c1 if pout.oncoming == 1 else pin.w_c2
         guarded = up or phase == _PH_TP
-        if guarded:
-            if up:
-                w_ref = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
-            else:
-                w_ref = pin.w_c1 if pout.oncoming == 1 else pin.w_c2
-            flare_slip = pin.w_ps - w_ref
+        flare_slip = pin.w_ps - w_ref if guarded else 0.0
         if guarded and flare_slip > self.flare_slip:
             self._n_flare += 1
         else:
             self._n_flare = 0
         t_on = st.T1_est if pout.oncoming == 1 else st.T2_est
-        t_off = st.T1_est if pout.offgoing == 1 else st.T2_est
+        t_hold = (st.T1_est if pout.offgoing == 1 else st.T2_est) if self.mu_free else st.T_off_tb
+        self.t_hold = t_hold
         loaded = self.loaded
-        if (phase == _PH_TP and a_ps < -self.tieup_decel
-                and (t_on > loaded or t_on < -loaded) and (t_off > loaded or t_off < -loaded)):
+        if (up and phase == _PH_TP and -self.lock_slip < flare_slip < self.lock_slip
+                and t_on > loaded and t_hold < -loaded):
             self._n_tieup += 1
         else:
             self._n_tieup = 0
@@ -108,7 +120,7 @@ class SlipGuard:
             self.on_add_Nm = on if on > 0.0 else 0.0
         if self._n_tieup >= self.confirm:
             flags |= FLAG_TIEUP
-            want = -self.J_ps * a_ps
+            want = -t_hold
             off = want if want < lim else lim
             if off < self.off_sub_Nm:
                 off = self.off_sub_Nm - dec if self.off_sub_Nm - dec > off else off
