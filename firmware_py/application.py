@@ -74,6 +74,20 @@ class TcuApplication:
         st.ticks += 1
 
     # ------------------------------------------------------------------ outside the tick
+    def load_adaptation(self, path) -> dict:
+        """Start-up: the persisted mu adaptation (mu_adaptation.MuAdaptation.load). A missing
+        file starts from the calibration; a corrupt one too, and the returned event says why
+        (the caller logs it); the firmware starts either way."""
+        ad = self.control.mu_adapt
+        used = ad.load(path)
+        return {"event": "mu_adaptation_file", "path": str(path),
+                "status": "loaded" if used else ("rejected" if ad.load_error else "absent"),
+                "error": ad.load_error, "mu_factor": [ad.k1, ad.k2]}
+
+    def save_adaptation(self, path) -> None:
+        """Shut-down: persist the learned mu factors (atomic write)."""
+        self.control.mu_adapt.save(path)
+
     def write_diag(self) -> None:
         """Fill TCU_DIAG (every 10 ms)."""
         self.frames.write_diag(self.state, self.supervision.faults.flags)

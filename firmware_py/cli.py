@@ -28,6 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--strategy", default=str(DEFAULT_STRATEGY), help="shift strategy file")
     ap.add_argument("--coefficients", default=None, help="generated H-inf coefficients (JSON)")
     ap.add_argument("--out", default=None, help="directory for signals, events and summary")
+    ap.add_argument("--adaptation-file", default=None,
+                    help="persisted mu adaptation (JSON): loaded at start-up (validated; a corrupt "
+                         "file falls back to the calibration), written at the end of the run")
     ap.add_argument("--peer-timeout", type=float, default=10.0,
                     help="lockstep: seconds without the plant's tick before giving up (flushes logs)")
     ap.add_argument("--realtime-setup", action="store_true",
@@ -87,6 +90,12 @@ def main(argv=None) -> int:
     proc = TcuProcess(app, node, FirmwareConfig(clock=args.clock, out_dir=out,
                                                 lockstep_timeout_s=args.peer_timeout,
                                                 config_files=config_files))
+    if args.adaptation_file:
+        ev = app.load_adaptation(args.adaptation_file)
+        proc.events.append({"t": 0.0, "tick": 0, **ev})
+        if ev["status"] == "rejected":
+            print(f"brdct firmware: mu adaptation file rejected, starting from the calibration: {ev['error']}",
+                  file=sys.stderr)
     if args.realtime_setup:
         from brdct_common.realtime import configure_realtime
         rep = configure_realtime(priority=args.priority, cpus=args.cpu)
@@ -98,6 +107,11 @@ def main(argv=None) -> int:
         summary = proc.run()
     finally:
         node.close()
+    if args.adaptation_file:
+        try:
+            app.save_adaptation(args.adaptation_file)
+        except OSError as exc:
+            print(f"brdct firmware: cannot write {args.adaptation_file}: {exc.strerror}", file=sys.stderr)
     print("brdct firmware: " + json.dumps({k: summary.get(k) for k in (
         "ticks", "final_phase", "final_gear", "shift_count", "error", "end_reason")}), file=sys.stderr)
     d = summary["deadline"]
