@@ -203,6 +203,7 @@ class ClosedLoopCalibration:
     guard_enabled: bool
     guard_flare_slip_rad_s: float       # w_ps above the off-going (up) / on-coming (down) shaft
     guard_loaded_torque_Nm: float       # "loaded": |T_est| above this
+    guard_tieup_decel_rad_s2: float     # tie-up: PS deceleration with the off-going clutch locked
     guard_lock_slip_rad_s: float        # tie-up only while the holding clutch slips less than this
     guard_confirm_ticks: int            # consecutive ticks before a detection
     guard_flare_gain_Nm_per_rad_s: float
@@ -432,7 +433,9 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
     s = Section(data, source, "closed_loop")
     closed = ClosedLoopCalibration(
         _boolean(s, "enabled"), _boolean(s, "part_friction_dob"), _boolean(s, "guard_enabled"),
-        s.positive("guard_flare_slip_rad_s"), s.positive("guard_loaded_torque_Nm"), s.positive("guard_lock_slip_rad_s"), s.integer("guard_confirm_ticks", minimum=1, maximum=40),
+        s.positive("guard_flare_slip_rad_s"), s.positive("guard_loaded_torque_Nm"),
+        s.positive("guard_tieup_decel_rad_s2"), s.positive("guard_lock_slip_rad_s"),
+        s.integer("guard_confirm_ticks", minimum=1, maximum=40),
         s.nonnegative("guard_flare_gain_Nm_per_rad_s"), s.nonnegative("guard_max_correction_Nm"),
         s.positive("guard_decay_Nm_per_s"), _boolean(s, "mu_adapt_enabled"),
         s.nonnegative("mu_adapt_gain_per_s"), s.nonnegative("mu_adapt_rate_per_s"),

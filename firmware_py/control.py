@@ -175,7 +175,7 @@ class Control:
         # robust controller: slip guard and mu adaptation from this tick's estimates
         a_ps = self._tb.a_ps
         closed = st.closed_loop
-        self._guard_update(st, closed)
+        self._guard_update(st, a_ps, closed)
         self._adapt_update(st, a_ps, closed)
         g = self.guard
         st.guard_flags = g.flags

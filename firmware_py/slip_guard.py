@@ -19,13 +19,18 @@ Detection (``guard_confirm_ticks`` consecutive ticks, 1.5 ms with the shipped ca
   pack. The PS acceleration alone is no tie-up signature: with the off-going clutch locked the
   PS follows the drive line's shuffle (-90 rad/s^2 in a nominal torque phase on the bench), and
   only while the holding clutch is locked, |w_ps - w_ref| < ``guard_lock_slip_rad_s``, is its
-  torque a drag (a slipping clutch's sign follows its slip).
+  torque a drag (a slipping clutch's sign follows its slip). A PS deceleration beyond
+  ``guard_tieup_decel_rad_s2`` with the holding clutch locked and the on-coming one loaded is
+  the second signature: the conventional pack's balance estimate carries the on-coming model's
+  mu error (a model mu too low hides exactly the tie-up it causes), the deceleration does not.
+  The threshold lies above the shuffle of a nominal torque phase (per variant calibration).
 
 Correction (bounded by ``guard_max_correction_Nm``, fading at ``guard_decay_Nm_per_s`` once the
 condition clears):
 
 - flare: the on-coming torque target is raised by gain * (w_ps - w_ref) (``on_add_Nm``);
-- tie-up: the holding clutch's torque target is lowered by its negative torque (``off_sub_Nm``).
+- tie-up: the holding clutch's torque target is lowered by the larger of its negative torque and
+  J_ps |dw_ps/dt| (``off_sub_Nm``).
 
 In the inertia phase of an up-shift under the H-inf controller the flare is detected and logged
 but not corrected: the H-inf slip loop is the correction there (a second one would fight it).
@@ -53,6 +58,7 @@ class SlipGuard:
         self.enabled = c.enabled and c.guard_enabled
         self.flare_slip = c.guard_flare_slip_rad_s
         self.loaded = c.guard_loaded_torque_Nm
+        self.tieup_decel = c.guard_tieup_decel_rad_s2
         self.lock_slip = c.guard_lock_slip_rad_s
         self.confirm = c.guard_confirm_ticks
         self.gain = c.guard_flare_gain_Nm_per_rad_s
@@ -71,8 +77,9 @@ class SlipGuard:
         self.first_flare_t = -1.0           # time of the first detection [s] (-1: none)
         self.first_tieup_t = -1.0
 
-    def update(self, st, active: bool) -> None:
-        """One tick after the estimate stage; ``active`` False (tie-up experiment) clears all."""
+    def update(self, st, a_ps: float, active: bool) -> None:
+        """One tick after the estimate stage; ``a_ps``: filtered PS acceleration [rad/s^2];
+        ``active`` False (tie-up experiment) clears all."""
         pout = st.pout
         phase = pout.phase
         if not (active and self.enabled and st.sensors_valid and (phase == _PH_TP or phase == _PH_IP)):
@@ -100,8 +107,8 @@ class SlipGuard:
         t_hold = (st.T1_est if pout.offgoing == 1 else st.T2_est) if self.mu_free else st.T_off_tb
         self.t_hold = t_hold
         loaded = self.loaded
-        if (up and phase == _PH_TP and -self.lock_slip < flare_slip < self.lock_slip
-                and t_on > loaded and t_hold < -loaded):
+        if (up and phase == _PH_TP and -self.lock_slip < flare_slip < self.lock_slip and t_on > loaded
+                and (t_hold < -loaded or a_ps < -self.tieup_decel)):
             self._n_tieup += 1
         else:
             self._n_tieup = 0
@@ -121,6 +128,9 @@ class SlipGuard:
         if self._n_tieup >= self.confirm:
             flags |= FLAG_TIEUP
             want = -t_hold
+            drag = -self.J_ps * a_ps
+            if drag > want:
+                want = drag
             off = want if want < lim else lim
             if off < self.off_sub_Nm:
                 off = self.off_sub_Nm - dec if self.off_sub_Nm - dec > off else off

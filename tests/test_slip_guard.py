@@ -41,9 +41,9 @@ def test_flare_detected_after_confirm_ticks_and_corrected(variant):
     st.pin.w_ps = 100.0 + 2.0 * c.guard_flare_slip_rad_s
     for k in range(c.guard_confirm_ticks - 1):
         st.t = k * DT
-        g.update(st, True)
+        g.update(st, 0.0, True)
         assert g.flags == 0 and g.on_add_Nm == 0.0
-    g.update(st, True)
+    g.update(st, 0.0, True)
     assert g.flags == FLAG_FLARE
     assert g.on_add_Nm == pytest.approx(min(c.guard_max_correction_Nm,
                                             c.guard_flare_gain_Nm_per_rad_s * 2.0 * c.guard_flare_slip_rad_s))
@@ -51,7 +51,7 @@ def test_flare_detected_after_confirm_ticks_and_corrected(variant):
     # the flare clears: the correction fades at the decay rate, the flag drops at once
     st.pin.w_ps = 100.0
     before = g.on_add_Nm
-    g.update(st, True)
+    g.update(st, 0.0, True)
     assert g.flags == 0
     assert g.on_add_Nm == pytest.approx(max(0.0, before - c.guard_decay_Nm_per_s * DT))
 
@@ -72,14 +72,21 @@ def test_tieup_detected_from_the_locked_offgoing_clutchs_negative_torque(variant
         st.T1_est = 30.0            # eq 34 magnitude: not what the guard reads on this pack
         st.T_off_tb = -12.0
     for _ in range(c.guard_confirm_ticks):
-        g.update(st, True)
+        g.update(st, 0.0, True)
     assert g.flags == FLAG_TIEUP
     assert g.off_sub_Nm == pytest.approx(12.0)
     g2 = SlipGuard(cal, 0.15, DT)
     st.T1_est = st.T_off_tb = 8.0
     for _ in range(10):
-        g2.update(st, True)
+        g2.update(st, 0.0, True)
     assert g2.flags == 0 and g2.tieup_detections == 0
+    # the second signature: the PS decelerates beyond the threshold with the off-going clutch locked
+    g3 = SlipGuard(cal, 0.15, DT)
+    a = -1.5 * c.guard_tieup_decel_rad_s2
+    for _ in range(c.guard_confirm_ticks):
+        g3.update(st, a, True)
+    assert g3.flags == FLAG_TIEUP
+    assert g3.off_sub_Nm == pytest.approx(min(c.guard_max_correction_Nm, -0.15 * a))
 
 
 def test_guard_is_off_in_the_tieup_experiment_and_outside_the_shift_phases():
@@ -88,11 +95,11 @@ def test_guard_is_off_in_the_tieup_experiment_and_outside_the_shift_phases():
     st = _state()
     st.pin.w_ps = 130.0
     for _ in range(10):
-        g.update(st, False)                 # active False: the tie-up experiment
+        g.update(st, 0.0, False)                 # active False: the tie-up experiment
     assert g.flags == 0 and g.on_add_Nm == 0.0
     st.pout.phase = int(Phase.ENGAGED)
     for _ in range(10):
-        g.update(st, True)
+        g.update(st, 0.0, True)
     assert g.flags == 0 and g.on_add_Nm == 0.0
 
 
@@ -103,7 +110,7 @@ def test_downshift_inertia_phase_raise_is_not_a_flare():
     st = _state(Phase.INERTIA_PHASE, -1)
     st.pin.w_ps = 90.0                      # between w_c2 = 70 (off-going) and w_c1 = 100
     for _ in range(10):
-        g.update(st, True)
+        g.update(st, 0.0, True)
     assert g.flags == 0
 
 
