@@ -60,6 +60,9 @@ class CanNode:
         # blocks (the peer is computing then) and by run_idle_work() (real-time loops, after
         # the tick). Recording writes go here, off the tick path.
         self.idle_work: list = []
+        # frame id -> callable(msg): frames of these ids go to the callable instead of receive
+        # supervision (the diagnostic ISO-TP link, firmware_py/diagnostics); recorded as usual
+        self.rx_taps: dict = {}
         # Lockstep waits poll the bus (non-blocking recv) up to this long before they sleep in
         # the kernel: the peer's answer then costs no wake-up of a sleeping process/CPU (~100 us
         # per hop on this VM, most of a lockstep tick when the host is idle). A poll that finds
@@ -92,6 +95,10 @@ class CanNode:
         """Encode ``codec.values`` and send; bus errors are counted, never raised mid-loop."""
         msg = codec.encode()
         msg.timestamp = timestamp
+        self._send_msg(msg)
+
+    def send_message(self, msg: can.Message) -> None:
+        """Send a ready frame (no codec: the diagnostic ISO-TP link's frames)."""
         self._send_msg(msg)
 
     def _send_msg(self, msg: can.Message) -> None:
@@ -161,6 +168,10 @@ class CanNode:
             return
         if self.recorder is not None:
             self.recorder.on_message(msg)
+        tap = self.rx_taps.get(fid)
+        if tap is not None:
+            tap(msg)
+            return
         if self.rx_filter is not None and not self.rx_filter.on_rx(msg):
             return
         self.rx.process(msg, now_s)

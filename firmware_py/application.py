@@ -41,6 +41,7 @@ class TcuApplication:
     def __init__(self, cal: FirmwareCalibration, strategy: ShiftStrategy, coeffs: HinfCoefficients,
                  codebook: Codebook, rx: RxMonitor, tick_s: float = 0.0005,
                  limits: PhaseLimits | None = None):
+        self._init_args = (cal, strategy, coeffs, codebook, rx, tick_s, limits)
         self.cal = cal
         self.variant = cal.variant
         self.dt = tick_s
@@ -74,6 +75,11 @@ class TcuApplication:
         st.ticks += 1
 
     # ------------------------------------------------------------------ outside the tick
+    def soft_reset(self) -> None:
+        """UDS ECUReset softReset (firmware_py/diagnostics): every stage and the tick state
+        built anew from the calibration, strategy and coefficients loaded at start-up."""
+        self.__init__(*self._init_args)
+
     def write_diag(self) -> None:
         """Fill TCU_DIAG (every 10 ms)."""
         self.frames.write_diag(self.state, self.supervision.faults.flags)

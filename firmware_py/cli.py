@@ -34,6 +34,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="try SCHED_FIFO, CPU affinity, mlockall, frozen GC (reports what it could set)")
     ap.add_argument("--cpu", type=int, action="append", default=None, help="CPU for affinity (repeatable)")
     ap.add_argument("--priority", type=int, default=50)
+    ap.add_argument("--dtc-file", default=None,
+                    help="UDS DTC memory kept across restarts (default: in RAM only); docs/diagnostics.md")
+    ap.add_argument("--security", default=None,
+                    help="SecurityAccess configuration (TOML, outside the repo; default $BRDCT_SECURITY_CONFIG, "
+                         "else the documented development key)")
     return ap
 
 
@@ -87,6 +92,13 @@ def main(argv=None) -> int:
     proc = TcuProcess(app, node, FirmwareConfig(clock=args.clock, out_dir=out,
                                                 lockstep_timeout_s=args.peer_timeout,
                                                 config_files=config_files))
+    from .diagnostics.uds_server import attach_diagnostics
+    try:
+        diag = attach_diagnostics(proc, dtc_file=args.dtc_file, security_file=args.security)
+    except ParamError as exc:
+        print(f"brdct firmware: {exc}", file=sys.stderr)
+        node.close()
+        return 2
     if args.realtime_setup:
         from brdct_common.realtime import configure_realtime
         rep = configure_realtime(priority=args.priority, cpus=args.cpu)
@@ -97,7 +109,10 @@ def main(argv=None) -> int:
     try:
         summary = proc.run()
     finally:
+        diag.close()
         node.close()
+    if out is not None:    # the diagnostic server's counters beside the firmware summary
+        (out / "diagnostics_summary.json").write_text(json.dumps(diag.summary(), indent=2))
     print("brdct firmware: " + json.dumps({k: summary.get(k) for k in (
         "ticks", "final_phase", "final_gear", "shift_count", "error", "end_reason")}), file=sys.stderr)
     d = summary["deadline"]

@@ -57,6 +57,7 @@ class TcuProcess:
         self._tpa_seen = 0
         self._released = False
         self.realtime_report = None
+        self.diagnostics = None          # firmware_py.diagnostics.UdsServer (attach_diagnostics)
         self._getters = tuple(g for _, g in LOG_COLUMNS)
         self._n_columns = len(self._getters)
 
@@ -114,6 +115,8 @@ class TcuProcess:
         self.node.rx.check_timeouts(t)
         self.app.tick(t)
         self._send(t, tick)
+        if self.diagnostics is not None:
+            self.diagnostics.tick()      # DTC status, at most one diagnostic frame (bounded)
         compute = time.perf_counter() - t0
         self.monitor.record(compute, lateness)
         st = self.app.state

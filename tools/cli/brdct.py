@@ -19,6 +19,7 @@ COMMANDS = {
     "sweep": ("tools.analysis.sweep", "Monte-Carlo sweep of tie-up / up-shift scenarios"),
     "faults": ("tools.analysis.fault_campaign", "fault campaign table"),
     "benchmark": ("tools.benchmarks.benchmark", "benchmarks: firmware, plant, codec, unix-bus, endurance"),
+    "diag": ("tools.cli.diag", "UDS tester for the TCU: dtc, clear, read DID, reset (udsoncan)"),
 }
 
 
