@@ -17,14 +17,14 @@ from collections import deque
 import can
 import isotp
 
-ISOTP_PADDING = 0xCC       # ISO 15765-2 recommended fill byte; every frame is padded to 64 bytes
+ISOTP_PADDING = 0xCC       # ISO 15765-2 recommended fill byte (to the next CAN FD length, 8..64 bytes)
 FRAME_BYTES = 64
 
 
 def isotp_params(stmin_ms: int = 10, blocksize: int = 8, tx_stmin_s: float | None = 0.010) -> dict:
     """can-isotp parameters of both ends (server and tester): CAN FD, 64-byte frames."""
     p = {"stmin": stmin_ms, "blocksize": blocksize, "tx_data_length": FRAME_BYTES,
-         "tx_data_min_length": FRAME_BYTES, "tx_padding": ISOTP_PADDING, "can_fd": True,
+         "tx_padding": ISOTP_PADDING, "can_fd": True,
          "bitrate_switch": True, "max_frame_size": 4095, "rx_flowcontrol_timeout": 1000,
          "rx_consecutive_frame_timeout": 1000, "wftmax": 0}
     if tx_stmin_s is not None:

@@ -45,7 +45,7 @@ NRC_EXCEEDED_ATTEMPTS = 0x36
 NRC_DELAY_NOT_EXPIRED = 0x37
 NRC_SERVICE_NOT_IN_SESSION = 0x7F
 
-P2_MS = 50                            # server response time announced in 0x50
+P2_MS = 100                           # server response time announced in 0x50 (10 ms frame pacing + load)
 P2_STAR_MS = 5000
 S3_S = 5.0                            # non-default session ends this long after the last request
 

@@ -73,6 +73,7 @@ def uds_client(bus, *, security_file=None, request_timeout_s: float = 5.0, reque
     config["request_timeout"] = request_timeout_s
     config["p2_timeout"] = max(1.0, request_timeout_s / 2)
     config["p2_star_timeout"] = request_timeout_s
+    config["use_server_timing"] = False    # a loaded bench host answers later than the P2 it announces
     return Client(PythonIsoTpConnection(stack), config=config)
 
 
