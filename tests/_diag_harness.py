@@ -1,0 +1,69 @@
+"""A running firmware process on a fresh brdct_unix bus with a udsoncan tester attached
+(tests of firmware_py/diagnostics). The tester's bus is opened before the firmware starts, so
+the tester hears every frame; readiness is the first answered TesterPresent (an event), not a
+sleep."""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import udsoncan.exceptions as ux
+
+from brdct_common.transport import open_bus
+from tools.cli.diag import uds_client
+from tools.run.launcher import resolve_bus
+
+
+@contextlib.contextmanager
+def firmware_with_tester(out: Path, *, dtc_file=None, security_file=None, env_path=None, extra=()):
+    """Yield (client, proc) for a real-time firmware process alone on the bus."""
+    iface, channel = resolve_bus("brdct_unix", None)
+    out.mkdir(parents=True, exist_ok=True)
+    bus = open_bus(iface, channel)
+    cmd = [sys.executable, "-m", "firmware_py", "--bus", iface, "--channel", channel, "--clock", "realtime",
+           "--out", str(out), *extra]
+    if dtc_file is not None:
+        cmd += ["--dtc-file", str(dtc_file)]
+    if security_file is not None:
+        cmd += ["--security", str(security_file)]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if env_path is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(env_path), env.get("PYTHONPATH", "")])
+    client = uds_client(bus, security_file=security_file, request_timeout_s=10.0)
+    proc = None
+    try:
+        with client:
+            proc = subprocess.Popen(cmd, env=env, stderr=open(out / "firmware.stderr", "w"))
+            for _ in range(30):                     # bounded: 30 x 10 s
+                if proc.poll() is not None:
+                    raise RuntimeError(f"firmware exited {proc.returncode}: "
+                                       + (out / "firmware.stderr").read_text()[-2000:])
+                try:
+                    client.tester_present()
+                    break
+                except ux.TimeoutException:
+                    continue
+            else:
+                raise RuntimeError("firmware never answered TesterPresent")
+            yield client, proc
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        bus.shutdown()
+
+
+def raw_request(client, payload: bytes, timeout_s: float = 10.0) -> bytes | None:
+    """Send ``payload`` as it is and return the raw response (None: nothing within timeout_s)."""
+    conn = client.conn
+    conn.empty_rxqueue()
+    conn.send(payload)
+    return conn.wait_frame(timeout=timeout_s)
