@@ -54,5 +54,5 @@ def test_main_prints_table(capsys):
     out = capsys.readouterr().out
     for name in ("BENCH_SENSORS", "TCU_DIAG", "LOCKSTEP_TCU_DONE"):
         assert name in out
-    assert "Real-time load 45.39 % (limit 50 %): OK" in out
+    assert "Real-time load 47.76 % (limit 50 %): OK" in out   # incl. the UDS frames at their 10 ms budget
     assert "Classic CAN at 1 Mbit/s would need" in out
