@@ -16,7 +16,7 @@ import json
 import pytest
 
 from brdct_common.paramfile import ParamError
-from firmware_py.diagnostics.dtc_store import DtcStore, dtc_of
+from firmware_py.diagnostics.dtc_store import DtcStore, _checksum, dtc_of
 from firmware_py.diagnostics.security import (KEY_DELAY, KEY_INVALID, KEY_LOCKED_OUT, KEY_OK, KEY_SEQUENCE,
                                               SecurityConfig, SecurityGate, development_key,
                                               load_security_config)
@@ -56,7 +56,8 @@ def test_latched_fault_status_bits_and_power_cycle(tmp_path):
     (lambda img: "{not json", "Expecting"),
     (lambda img: json.dumps(dict(img, sha256="0" * 64)), "sha256"),
     (lambda img: json.dumps(dict(img, format="other/9")), "format"),
-    (lambda img: json.dumps({**img, "dtcs": {"0x999900": {"status": 9}}}), "0x999900"),
+    (lambda img: json.dumps({**img, "dtcs": {"0x999900": {"status": 9}},    # valid checksum
+                              "sha256": _checksum({"0x999900": {"status": 9}})}), "0x999900"),
 ])
 def test_corrupt_dtc_file_starts_empty(tmp_path, mutate, field):
     path = tmp_path / "dtc.json"
@@ -79,7 +80,6 @@ def test_status_out_of_range_is_refused(tmp_path):
     img = json.loads(path.read_text())
     key = next(iter(img["dtcs"]))
     img["dtcs"][key]["status"] = 300
-    from firmware_py.diagnostics.dtc_store import _checksum
     img["sha256"] = _checksum(img["dtcs"])            # a valid checksum over a bad value
     path.write_text(json.dumps(img))
     logged = []
