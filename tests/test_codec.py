@@ -16,7 +16,7 @@ from brdct_common.dbc import load_database, message_timing
 from brdct_common.e2e import e2e_crc
 
 DB = load_database()
-TX = {n: Codebook(DB, n) for n in ("TCU", "BENCH")}
+TX = {n: Codebook(DB, n) for n in ("TCU", "BENCH", "TESTER")}   # TESTER: the UDS request
 LOGGER = Codebook(DB, "LOGGER")
 MESSAGES = [m.name for m in DB.messages]
 PROTOCOL = ("Crc", "Counter")
