@@ -19,11 +19,13 @@ from tools.run.launcher import resolve_bus
 
 
 @contextlib.contextmanager
-def firmware_with_tester(out: Path, *, dtc_file=None, security_file=None, env_path=None, extra=()):
+def firmware_with_tester(out: Path, *, dtc_file=None, security_file=None, env_path=None, extra=(),
+                         bus_kind="brdct_unix", channel=None, attempts=30):
     """Yield (client, proc) for a real-time firmware process alone on the bus."""
-    iface, channel = resolve_bus("brdct_unix", None)
+    iface, channel = resolve_bus(bus_kind, channel)
     out.mkdir(parents=True, exist_ok=True)
-    bus = open_bus(iface, channel)
+    # the tester hears only the TCU's responses (a kernel filter on SocketCAN)
+    bus = open_bus(iface, channel, can_filters=[{"can_id": 0x7E8, "can_mask": 0x7FF, "extended": False}])
     cmd = [sys.executable, "-m", "firmware_py", "--bus", iface, "--channel", channel, "--clock", "realtime",
            "--out", str(out), *extra]
     if dtc_file is not None:
@@ -38,7 +40,7 @@ def firmware_with_tester(out: Path, *, dtc_file=None, security_file=None, env_pa
     try:
         with client:
             proc = subprocess.Popen(cmd, env=env, stderr=open(out / "firmware.stderr", "w"))
-            for _ in range(30):                     # bounded: 30 x 10 s
+            for _ in range(attempts):               # bounded: attempts x 10 s
                 if proc.poll() is not None:
                     raise RuntimeError(f"firmware exited {proc.returncode}: "
                                        + (out / "firmware.stderr").read_text()[-2000:])
