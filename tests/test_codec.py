@@ -192,10 +192,10 @@ def test_codebook_roles_and_index_errors():
     known ones."""
     tcu = TX["TCU"]
     assert {c.name for c in tcu.tx} == {"LOCKSTEP_TCU_DONE", "TCU_ACTUATOR_CMD", "TCU_STATUS",
-                                        "TCU_GEAR_CMD", "TCU_DIAG"}
+                                        "TCU_GEAR_CMD", "TCU_DIAG", "UDS_RESP_TCU"}
     assert {c.name for c in tcu.rx} == {"LOCKSTEP_PLANT_TICK", "BENCH_SENSORS",
                                         "BENCH_DRIVER_REQUEST", "BENCH_SCENARIO_CTRL",
-                                        "BENCH_STATUS"}
+                                        "BENCH_STATUS", "UDS_REQ_TCU"}
     assert tcu.by_id[0x110] is tcu.by_name["BENCH_SENSORS"]
     with pytest.raises(KeyError, match="known signals: Crc, Counter"):
         tcu["TCU_GEAR_CMD"].index("Nope")
