@@ -41,6 +41,7 @@ class TcuApplication:
     def __init__(self, cal: FirmwareCalibration, strategy: ShiftStrategy, coeffs: HinfCoefficients,
                  codebook: Codebook, rx: RxMonitor, tick_s: float = 0.0005,
                  limits: PhaseLimits | None = None):
+        self._init_args = (cal, strategy, coeffs, codebook, rx, tick_s, limits)
         self.cal = cal
         self.variant = cal.variant
         self.dt = tick_s
@@ -87,6 +88,11 @@ class TcuApplication:
     def save_adaptation(self, path) -> None:
         """Shut-down: persist the learned mu factors (atomic write)."""
         self.control.mu_adapt.save(path)
+
+    def soft_reset(self) -> None:
+        """UDS ECUReset softReset (firmware_py/diagnostics): every stage and the tick state
+        built anew from the calibration, strategy and coefficients loaded at start-up."""
+        self.__init__(*self._init_args)
 
     def write_diag(self) -> None:
         """Fill TCU_DIAG (every 10 ms)."""

@@ -10,6 +10,6 @@ fi
 stamp=.venv/.brdct-installed
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
     .venv/bin/python -m pip install -q --upgrade pip >/dev/null
-    .venv/bin/python -m pip install -q -e '.[dev,mdf,sweep,dbc]'
+    .venv/bin/python -m pip install -q -e '.[dev,mdf,sweep,dbc,diag]'
     touch "$stamp"
 fi

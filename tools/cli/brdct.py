@@ -22,6 +22,7 @@ COMMANDS = {
     "envelope": ("tools.analysis.envelope", "robustness envelope: mu model error x mu scale x disk temperature grid"),
     "faults": ("tools.analysis.fault_campaign", "fault campaign table"),
     "benchmark": ("tools.benchmarks.benchmark", "benchmarks: firmware, plant, codec, unix-bus, endurance"),
+    "diag": ("tools.cli.diag", "UDS tester for the TCU: dtc, clear, read DID, reset (udsoncan)"),
 }
 
 
