@@ -195,11 +195,28 @@ def test_committed_file_is_current():
     """The committed coefficient file matches a fresh synthesis from the committed
     parameter file (regenerate with `brdct hinf` after changing [drivetrain])."""
     doc = json.loads(GENERATED.read_text())
-    assert doc["source"]["sha256"] == __import__("hashlib").sha256(PARAMS.read_bytes()).hexdigest(), (
-        "params/bench_brdct.toml changed since the coefficients were generated"
-    )
+    # (the file's source.sha256 names the whole parameter file it was generated from; sections
+    # the synthesis does not read, e.g. [engine_like_source], may change it without changing K,
+    # so currency is checked on the controller below, not on the hash)
     dz = hinf.design(load_drivetrain_params(PARAMS))
-    np.testing.assert_allclose(np.array(doc["A"]), np.asarray(dz.Kd.A), rtol=1e-9, atol=1e-12)
+    # A state-space realisation is unique only up to a change of basis, and the Riccati/Schur
+    # solvers of another scipy/LAPACK build may return one with flipped or rotated states
+    # (seen with scipy 1.17: 366 of 484 entries of A differed, some by sign). What must not
+    # change is the controller itself: its poles, its gamma and its frequency response.
+    A, B, C, D = (np.array(doc[k]) for k in ("A", "B", "C", "D"))
+    Kd = dz.Kd
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(A)),
+                               np.sort_complex(np.linalg.eigvals(np.asarray(Kd.A))), rtol=1e-7, atol=1e-9)
+    assert doc["gamma"] == pytest.approx(dz.gamma, rel=1e-6)
+    Ts = doc["Ts_s"]
+    n = A.shape[0]
+    ws = np.logspace(-2, np.log10(np.pi / Ts), 200)
+    resp = lambda a, b, c, d: np.array([c @ np.linalg.solve(np.exp(1j * w * Ts) * np.eye(n) - a, b) + d for w in ws])
+    g_file = resp(A, B, C, D)
+    g_new = resp(*(np.asarray(m) for m in (Kd.A, Kd.B, Kd.C, Kd.D)))
+    # relative to the largest gain of each channel: near Nyquist the gains fall to ~1e-17
+    scale = np.abs(g_new).max(axis=0)
+    assert np.max(np.abs(g_file - g_new) / scale) < 1e-6
 
 
 def test_bad_params_cli(tmp_path, capsys):
