@@ -115,7 +115,7 @@ def _batched_mf4_writer(path: str, batch_frames: int):
             i = self._n
             ch, fid, ide, dlc, length, data, direction, edl, brs, esi = self._cols
             channel = channel2int(msg.channel)
-            ch[i] = 0 if channel is None else channel
+            ch[i] = channel if channel is not None and 0 <= channel <= 255 else 0   # a uint8 field
             fid[i] = msg.arbitration_id
             ide[i] = msg.is_extended_id
             size = len(msg.data)
@@ -245,6 +245,15 @@ class CanRecorder:
             raise
         if time_offset_s is None:
             self.time_offset_s = time.time()
+        # The text log keeps the name; BLF, ASC and MF4 store a channel number, which python-can
+        # takes from the name's trailing digits (vcan0 -> 0): a name whose digits do not fit
+        # their fields (a pid in a stand-in's channel name) is channel 0 there.
+        number = None
+        if channel is not None:
+            from can.util import channel2int
+            number = channel2int(channel)
+            number = number if number is not None and 0 <= number <= 254 else 0
+        self._writer_channels = [channel if fmt == "log" else number for fmt in formats]
 
     @property
     def closed(self) -> bool:
@@ -301,14 +310,14 @@ class CanRecorder:
         pool = self._pool
         writers = self._writers
         offset = self.time_offset_s
-        channel = self.channel
+        channels = self._writer_channels
         for i in range(n):
             m = pool[i]
             # here, not in record(): the sum is a new float, and record() runs on the tick path
             m.timestamp += offset
-            if channel is not None:
-                m.channel = channel
-            for writer in writers:
+            for writer, channel in zip(writers, channels):
+                if channel is not None:
+                    m.channel = channel
                 writer.on_message_received(m)
         for writer in writers:
             write_batch = getattr(writer, "write_batch", None)

@@ -109,23 +109,7 @@ def main(argv=None) -> int:
         print(f"brdct plant: {exc}", file=sys.stderr)
         return 3
     signal.signal(signal.SIGTERM, _terminate)
-    recorder = None
-    record = args.record if args.record is not None else ("blf,log,mf4" if mf4_available() else "blf,log")
-    if out is not None and record:
-        formats = tuple(f.strip() for f in record.split(",") if f.strip())
-        try:
-            # one channel name for the bus; timestamps = wall-clock Unix time of sim time 0 + sim time
-            recorder = CanRecorder(out, basename="can", formats=formats, time_offset_s=None,
-                                   channel=str(getattr(bus, "channel", None) or args.channel or args.bus))
-        except (ValueError, OSError) as exc:
-            print(f"brdct plant: --record {record}: {exc}", file=sys.stderr)
-            bus.shutdown()
-            return 2
-        # the recorder sits at the node's bus interface: own frames tx, lockstep frames included
-        bus = RecordingBus(bus, recorder)
     node = CanNode(bus, "BENCH")
-    if recorder is not None:
-        node.idle_work.append(recorder.write_pending)   # writes in the loop's slack, off the tick
     if events:
         from brdct_common.bus_faults import BusFaultInjector
         from .fault_injection import FaultSchedule
@@ -136,13 +120,30 @@ def main(argv=None) -> int:
     proc = PlantProcess(Bench(params), scenario, node,
                         PlantConfig(clock=args.clock, out_dir=out, max_ticks=max_ticks,
                                     lockstep_timeout_s=args.peer_timeout))
-    if recorder is not None:
-        bus.clock = lambda: proc.bench.t   # received frames at the loop's (simulated) time
 
     if args.realtime_setup:
         from brdct_common.realtime import configure_realtime
         for line in configure_realtime(priority=45, cpus=args.cpu).lines():
             print(f"brdct plant: realtime: {line}", file=sys.stderr)
+
+    # The CAN log is opened last, just before the loop: its time origin is then the wall-clock
+    # time of simulated time 0, and a signal during start-up finds no half-made recording.
+    recorder = None
+    record = args.record if args.record is not None else ("blf,log,mf4" if mf4_available() else "blf,log")
+    if out is not None and record:
+        formats = tuple(f.strip() for f in record.split(",") if f.strip())
+        try:
+            # one channel name for the bus; timestamps = wall-clock Unix time of sim time 0 + sim time
+            recorder = CanRecorder(out, basename="can", formats=formats, time_offset_s=None,
+                                   channel=str(getattr(bus, "channel", None) or args.channel or args.bus))
+        except (ValueError, OSError) as exc:
+            print(f"brdct plant: --record {record}: {exc}", file=sys.stderr)
+            node.close()
+            return 2
+        # at the node's bus interface: own frames Tx, lockstep frames included, received
+        # frames at the loop's (simulated) time
+        node.bus = RecordingBus(node.bus, recorder, clock=lambda: proc.bench.t)
+        node.idle_work.append(recorder.write_pending)   # writes in the loop's slack, off the tick
 
     def progress(t, sc):
         if not args.quiet:

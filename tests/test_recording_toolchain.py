@@ -253,3 +253,17 @@ def test_convert_bad_input_one_line_exit_2(tmp_path, capsys, setup, argv, what):
         rc = exc.code
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and what in err[0], err
+
+
+@pytest.mark.parametrize("fmt", ["blf", "asc", "log", pytest.param("mf4", marks=needs_mf4)])
+def test_channel_name_with_a_large_number(tmp_path, fmt):
+    """A stand-in channel named after a pid ("sigterm-4051"): the text log keeps the name, the
+    numeric formats (BLF u16, ASC, MF4 u8 channel fields) get channel 0 instead of failing."""
+    rec = CanRecorder(tmp_path, formats=(fmt,), channel="sigterm-4051")
+    for k in range(3):
+        rec.record(can.Message(timestamp=1.8e9 + k * DT, arbitration_id=0x110, is_fd=True, data=bytes(48)),
+                   False, 1.8e9 + k * DT)
+    rec.close()
+    frames = list(read_can_log(rec.paths[fmt]))
+    assert len(frames) == 3
+    assert {m.channel for m in frames} == ({"sigterm-4051"} if fmt == "log" else {0})
