@@ -31,13 +31,14 @@ overwrites newer data even when it is in sequence with another delayed one (coun
 ``out_of_order``; ``repeated`` when it equals the committed counter).  A WRONGSEQUENCE frame
 with counter 0 is a sender restart (the protect side starts at 0): committed, the new
 sequence continues from it, no frame is lost.  The first frame after start or after a
-timeout has nothing it could be out of order with: it is accepted as the synchronisation
-frame whatever its counter (not counted; the state machine goes NODATA -> INIT), as the
-profiles' check state starts over (CheckInit) and the E2E_SM is re-initialised
-(E2E_SMCheckInit) at every timeout.
+timeout has nothing it could be out of order with: it is committed as the synchronisation
+frame whatever its counter (not counted as lost); a timeout resets only that data-freshness
+reference, the profile check state and the E2E_SM keep their history (AUTOSAR resets
+neither on a reception timeout).
 
-A message is **valid** (usable by the application) while its E2E_SM is VALID and its last
-accepted frame is not older than ``timeout_s`` (DBC ``BrdctTimeoutUs``); ``stale`` counts the
+A message is **valid** (usable by the application) while its E2E_SM is VALID or INIT (see
+:func:`_usable`; INIT lasts one frame with MinOkStateInit = 1, so a message is usable from
+its first frame) and its last accepted frame is not older than ``timeout_s`` (DBC ``BrdctTimeoutUs``); ``stale`` counts the
 timeout events.  A frame failing E2E is never decoded into the codec's values (validate
 checks length and CRC before anything is published; commit happens only on acceptance).
 Non-E2E (lockstep) frames skip counter/CRC/state machine; their timeout of 0 means "not
@@ -54,7 +55,14 @@ import can
 from brdct_common.codec import (Codebook, MessageCodec, DECODE_OK, DECODE_BAD_LENGTH,
                                 DECODE_CRC_ERROR)
 from brdct_common.e2e_state_machine import (E2EStateMachine, P_ERROR, P_OK, P_REPEATED,
-                                             P_WRONGSEQUENCE, SM_NODATA, SM_SEVERITY, SM_VALID)
+                                             P_WRONGSEQUENCE, SM_INIT, SM_NODATA, SM_SEVERITY, SM_VALID)
+
+def _usable(sm_state: int) -> bool:
+    """Data of a message whose E2E_SM is in ``sm_state`` may be used: VALID, or INIT (the
+    AUTOSAR E2E transformer's E_SAFETY_INIT_OK: data present, the window not yet confirmed;
+    with MinOkStateInit = 1 that is the first frame only)."""
+    return sm_state == SM_VALID or sm_state == SM_INIT
+
 
 COUNTER_NAMES = ("lost", "repeated", "out_of_order", "crc_error", "bad_length", "out_of_range",
                  "stale")
@@ -178,7 +186,7 @@ class RxMonitor:
                 return None
             if sm is not None:
                 state.last_status = P_ERROR
-                state.valid = sm.check(P_ERROR) == SM_VALID and state.fresh
+                state.valid = _usable(sm.check(P_ERROR)) and state.fresh
             return None
         if sm is not None:
             counter = codec.counter
@@ -213,7 +221,7 @@ class RxMonitor:
                 else:
                     state.out_of_order += 1
                     self.out_of_order += 1
-                state.valid = sm_state == SM_VALID and state.fresh
+                state.valid = _usable(sm_state) and state.fresh
                 return None
             if ahead > 1:
                 state.lost += ahead - 1
@@ -222,7 +230,7 @@ class RxMonitor:
             codec.commit()
             state.last_rx_s = now_s
             state.fresh = True
-            state.valid = sm_state == SM_VALID
+            state.valid = _usable(sm_state)
         else:
             codec.commit()
             state.last_rx_s = now_s
@@ -237,10 +245,9 @@ class RxMonitor:
         state.fresh = False
         state.stale += 1
         self.stale += 1
-        if state.sm is not None:      # the check starts over: CheckInit + E2E_SMCheckInit
-            state.last_counter = state.counter_modulus - 1
-            state.accepted_counter = -1
-            state.sm.reset()
+        # the next frame is a synchronisation frame; the profile check state and the E2E_SM
+        # keep their history (AUTOSAR resets neither on a reception timeout)
+        state.accepted_counter = -1
 
     def check_timeouts(self, now_s: float) -> int:
         """Mark messages whose last accepted frame is older than their timeout as invalid.

@@ -61,7 +61,6 @@ class PlantProcess:
         self.fw = FirmwareView()
         self.clamped = 0
         self.cmd_timeouts = 0
-        self._cmd_was_valid = False     # TCU_ACTUATOR_CMD has been valid at least once
         self._retracted = False
         self.monitor = DeadlineMonitor(bench.tick_s)
         cb = node.codebook
@@ -174,17 +173,14 @@ class PlantProcess:
     def _apply_commands(self) -> None:
         b = self.bench
         if not self.s_cmd.valid:
-            if self._cmd_was_valid and not self._retracted:
-                # hold-last-command window is the DBC timeout (3 cycles); after it (or once
-                # the E2E_SM says INVALID): retract
+            if self.s_cmd.accepted > 0 and not self._retracted:
+                # hold-last-command window is the DBC timeout (3 cycles); after it: retract
                 self.cmd_timeouts += 1
                 self._retracted = True
                 b.retract_all()
-            elif not self._cmd_was_valid:
-                # nothing valid yet (the E2E_SM needs two frames: NODATA -> INIT -> VALID)
+            elif self.s_cmd.accepted == 0:
                 b.retract_all()
             return
-        self._cmd_was_valid = True
         self._retracted = False
         b.flags &= ~4
         v = self.c_cmd.values

@@ -187,7 +187,7 @@ def test_sporadic_corruption_is_tolerated_persistent_is_not():
 def test_persistent_loss_times_out_within_the_dbc_timeout():
     """No BENCH_SENSORS frame after the last one: the message is valid up to 1.5 ms after it
     and invalid (one stale event) right after: the timeout the fault table (bus_cut row)
-    relies on is unchanged by the E2E_SM."""
+    relies on is unchanged by the E2E_SM (which sees no frame and keeps its state)."""
     tx = Codebook(DB, "BENCH")["BENCH_SENSORS"]
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     state = monitor.state("BENCH_SENSORS")
@@ -197,7 +197,7 @@ def test_persistent_loss_times_out_within_the_dbc_timeout():
     monitor.check_timeouts(last + 1.5e-3)
     assert state.valid
     monitor.check_timeouts(last + 1.5e-3 + 1e-6)
-    assert not state.valid and state.stale == 1 and state.sm.state == SM_NODATA
+    assert not state.valid and state.stale == 1 and state.sm.state == SM_VALID
 
 
 def test_diag_reports_the_worst_state():

@@ -99,7 +99,7 @@ class ReferenceModel:
                     self.sm[i] = "INVALID"
             elif err <= c.max_error_state_invalid and ok >= c.min_ok_state_invalid:
                 self.sm[i] = "VALID"
-        self.valid[i] = self.fresh[i] and self.sm[i] == "VALID"
+        self.valid[i] = self.fresh[i] and self.sm[i] in ("VALID", "INIT")
 
     def _count(self, frame_id, what, n=1):
         self.total[what] += n
@@ -109,7 +109,7 @@ class ReferenceModel:
     def _expire(self, i, now):
         if self.fresh[i] and now - self.last_rx[i] > self.timing[i].timeout_s:
             self.fresh[i] = self.valid[i] = False
-            self._init_check(i)
+            self.accepted_counter.pop(i, None)      # next frame: synchronisation frame
             self._count(i, "stale")
 
     def process(self, frame_id, data, extended, now):
@@ -294,10 +294,10 @@ def _sensor_sequence():
 
 def test_validity_timeout_and_recovery():
     """BENCH_SENSORS (Profile 5) is invalid before its first frame; the first frame takes its
-    E2E_SM from NODATA to INIT, the second (MinOkStateInit = 1 OK) to VALID; it stays valid
-    while frames arrive every 0.5 ms, is invalid (one stale event) once more than 1.5 ms pass,
-    and after the timeout the check starts over: the next frame (any counter) is the
-    synchronisation frame (INIT, no lost counted), the one after makes it valid again."""
+    E2E_SM from NODATA to INIT (usable: INIT + OK), the second to VALID; it stays valid while
+    frames arrive every 0.5 ms, is invalid (one stale event) once more than 1.5 ms pass, and
+    the next frame (any counter) is the synchronisation frame: valid again at once, no lost
+    frames counted; the E2E_SM kept its history through the timeout."""
     sender, frames = _sensor_sequence()
     monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
     i = monitor.index("BENCH_SENSORS")
@@ -306,7 +306,7 @@ def test_validity_timeout_and_recovery():
     assert not state.valid and not monitor.all_valid(sensors_only)
     assert monitor.check_timeouts(0.0) == len(monitor.states)
     assert monitor.process(_frame(sender.frame_id, frames[0]), 0.0) is not None
-    assert state.sm.state == SM_INIT and not state.valid
+    assert state.sm.state == SM_INIT and state.valid
     for k in range(1, 5):
         assert monitor.process(_frame(sender.frame_id, frames[k]), k * 5e-4) is not None
     assert state.sm.state == SM_VALID and monitor.all_valid(sensors_only)
@@ -317,9 +317,8 @@ def test_validity_timeout_and_recovery():
     monitor.check_timeouts(0.1)
     assert state.stale == 1  # one event per timeout, not per check
     assert monitor.process(_frame(sender.frame_id, frames[20]), 0.1) is not None
-    assert state.sm.state == SM_INIT and not state.valid and state.lost == 0
-    assert monitor.process(_frame(sender.frame_id, frames[21]), 0.1005) is not None
     assert state.valid and state.lost == 0 and monitor.all_valid(sensors_only)
+    assert state.sm.state == SM_VALID and state.out_of_order == 0
 
 
 def test_counter_gap_repeat_and_out_of_order():

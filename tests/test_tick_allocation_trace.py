@@ -253,7 +253,7 @@ def test_checker_reports_a_temporary_that_net_growth_misses():
 
 def test_e2e_failure_paths_create_nothing():
     """The receive supervision's E2E paths (CRC error, bad length, REPEATED, WRONGSEQUENCE,
-    sender restart, E2E_SM INVALID and back, timeout with E2E_SM reset) and the TCU_DIAG
+    sender restart, E2E_SM INVALID and back, timeouts) and the TCU_DIAG
     aggregate, traced opcode by opcode: no list/dict/tuple/str/bound method in scope."""
     import can
     from brdct_common.codec import Codebook
@@ -283,7 +283,7 @@ def test_e2e_failure_paths_create_nothing():
         now += 1e-4
         chk.check(monitor.process, msg, now, full=True)
         chk.check(monitor.check_timeouts, now, full=True)
-    chk.check(monitor.check_timeouts, now + 1.0, full=True)     # timeouts: E2E_SM reset
+    chk.check(monitor.check_timeouts, now + 1.0, full=True)     # timeouts
     chk.check(monitor.worst_e2e_state, full=True)
     assert monitor.crc_error >= 12 and monitor.repeated >= 2 and monitor.out_of_order >= 2
     assert monitor.bad_length >= 2 and monitor.stale >= 2
