@@ -345,9 +345,10 @@ class Control:
             return
         r = pt / self._tp_ramp_s
         # - the slip guard's tie-up correction (0 unless the robust controller detected a tie-up)
-        # slip guard: a flare holds the off-going clutch back as well (its share of the
-        # correction), a tie-up takes torque off it
-        t = st.T_off0 * (1.0 - (r if r < 1.0 else 1.0)) + st.guard_on_Nm
+        # slip guard: a tie-up takes torque off the off-going clutch. A flare is corrected on the
+        # on-coming clutch only: holding the off-going one back as well kept its torque from
+        # reaching zero (torque-phase time-out with a worn clutch, test_touch_point_adaptation)
+        t = st.T_off0 * (1.0 - (r if r < 1.0 else 1.0))
         sub = st.guard_off_Nm
         if sub > 0.0:
             t = t - sub if t > sub else 0.0
