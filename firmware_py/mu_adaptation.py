@@ -150,23 +150,17 @@ class MuAdaptation:
         pack.mu_hold = mu if mu < self.mu_design_min else self.mu_design_min
 
     def reset_models(self) -> None:
-        """The calibration's mu in every model (k applied = 1): the tie-up experiment's models.
-        The learned factors are kept (and saved); they return with ``restore_models``."""
-        self._set(self.ctrls1, self.pack1, 1.0)
-        self._set(self.ctrls2, self.pack2, 1.0)
-
-    def restore_models(self) -> None:
-        """The learned factors in every model again (outside the tie-up experiment)."""
-        self._set(self.ctrls1, self.pack1, self.k1)
-        self._set(self.ctrls2, self.pack2, self.k2)
-
-    def _set(self, ctrls, pack, k):
-        if k == 1.0:
+        """The calibration's models exactly (factor 1, the clamp at mu_design_min): the tie-up
+        experiment. The learned factors are kept (and saved); ``restore_models`` brings them back."""
+        for ctrls, pack in ((self.ctrls1, self.pack1), (self.ctrls2, self.pack2)):
             for c in ctrls:
                 c.mu_factor = 1.0
             pack.mu_hold = self.mu_design_min
-        else:
-            self._apply(ctrls, pack, k)
+
+    def restore_models(self) -> None:
+        """The learned factors in every model (outside the tie-up experiment)."""
+        self._apply(self.ctrls1, self.pack1, self.k1)
+        self._apply(self.ctrls2, self.pack2, self.k2)
 
     # ------------------------------------------------------------------ persistence (outside the tick)
     def document(self) -> dict:
