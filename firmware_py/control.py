@@ -345,10 +345,12 @@ class Control:
             return
         r = pt / self._tp_ramp_s
         # - the slip guard's tie-up correction (0 unless the robust controller detected a tie-up)
-        # slip guard: a tie-up takes torque off the off-going clutch. A flare is corrected on the
-        # on-coming clutch only: holding the off-going one back as well kept its torque from
-        # reaching zero (torque-phase time-out with a worn clutch, test_touch_point_adaptation)
-        t = st.T_off0 * (1.0 - (r if r < 1.0 else 1.0))
+        # slip guard: a tie-up takes torque off the off-going clutch; a flare holds it back by
+        # the on-coming correction scaled with the ramp left, (1 - r): at the end of the ramp the
+        # off-going target still reaches zero (a full share kept a worn clutch's off-going torque
+        # from reaching zero: torque-phase time-out, test_touch_point_adaptation)
+        left = 1.0 - (r if r < 1.0 else 1.0)
+        t = (st.T_off0 + st.guard_on_Nm) * left
         sub = st.guard_off_Nm
         if sub > 0.0:
             t = t - sub if t > sub else 0.0
