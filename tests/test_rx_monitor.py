@@ -19,7 +19,7 @@ from brdct_common.rx_monitor import COUNTER_NAMES, RxMonitor
 
 DB = load_database()
 RX_NAMES = ["LOCKSTEP_PLANT_TICK", "BENCH_SENSORS", "BENCH_DRIVER_REQUEST",
-            "BENCH_SCENARIO_CTRL", "BENCH_STATUS"]
+            "BENCH_SCENARIO_CTRL", "BENCH_STATUS", "UDS_REQ_TCU"]
 DISCARDS = ("unknown_id", "bad_length", "crc_error", "out_of_range", "repeated", "out_of_order")
 
 
@@ -248,7 +248,9 @@ def test_counter_gap_repeat_and_out_of_order():
     assert monitor.unknown_id == 1 and state.accepted == 4
     no_lockstep = RxMonitor(Codebook(DB, "TCU"), "TCU", include_lockstep=False)
     assert [s.name for s in no_lockstep.states] == RX_NAMES[1:]
-    assert no_lockstep.check_timeouts(0.0) == 4
+    # never received yet: the four bench frames and the UDS request (whose frames the CanNode
+    # hands to the diagnostic link, so it never becomes valid here)
+    assert no_lockstep.check_timeouts(0.0) == 5
 
 
 def test_counter_window_boundaries():
