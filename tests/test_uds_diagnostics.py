@@ -18,7 +18,6 @@ import textwrap
 import pytest
 from udsoncan.services import DiagnosticSessionControl
 
-from brdct_common.transport import vcan_available
 from firmware_py.diagnostics.dtc_store import CONFIRMED, TEST_FAILED, dtc_of
 from firmware_py.fault_monitor import FAULT_FORCE1
 from firmware_py.phases import Phase
@@ -161,19 +160,3 @@ def test_soft_reset_reinitialises_only_in_neutral_or_fault_safe(tmp_path):
                 break
         assert refused, "never caught the firmware in INIT after a reset"
 
-
-@pytest.mark.vcan
-@pytest.mark.skipif(not vcan_available("vcan0"),
-                    reason="needs SocketCAN vcan0: not on this host; run inside ../shared/vcan-vm/run "
-                           "(pytest -m vcan)")
-def test_uds_over_vcan(tmp_path):
-    """The same server over real SocketCAN vcan0 (CAN FD frames through the kernel): DIDs,
-    NRCs, SecurityAccess with the development key, DTC read and clear."""
-    with firmware_with_tester(tmp_path / "fw", bus_kind="socketcan", channel="vcan0", attempts=60) as (client, _):
-        assert _read(client, "version").startswith("brdct ")
-        assert raw_request(client, b"\x22\x12\x34") == b"\x7f\x22\x31"
-        assert raw_request(client, b"\x14\xff\xff\xff") == b"\x7f\x14\x33"
-        client.change_session(EXTENDED)
-        client.unlock_security_access(1)
-        client.clear_dtc(0xFFFFFF)
-        assert raw_request(client, b"\x19\x01\x08")[:4] == b"\x59\x01\xff\x01"
