@@ -16,6 +16,7 @@ floats/ints and preallocated lists: no allocation per call.
 from __future__ import annotations
 
 import time
+from bisect import bisect_left as _bisect_left
 from typing import Callable, Optional, Sequence
 
 __all__ = ["DeadlineMonitor", "RealTimeClock", "LockstepClock", "log_spaced_bins_us", "DEFAULT_PERIOD_S"]
@@ -79,23 +80,15 @@ class DeadlineMonitor:
         self._tick_lateness_s = 0.0
 
     def _bin(self, value_s: float) -> int:
-        # Hand-written bisection instead of bisect.bisect_left: identical result, kept here
-        # so the bin rule (right-closed bins, overflow bin) is visible in one place.
-        edges = self._edges_s
-        lo = 0
-        hi = len(edges)
-        while lo < hi:
-            mid = (lo + hi) >> 1
-            if edges[mid] < value_s:
-                lo = mid + 1
-            else:
-                hi = mid
-        return lo
+        """Right-closed bins with an overflow bin: the first edge >= value_s (bisect_left, in C:
+        the monitor runs twice per tick in each loop)."""
+        return _bisect_left(self._edges_s, value_s)
 
     def record(self, compute_s: float, lateness_s: float) -> None:
         """Account one tick: compute time and lateness in seconds."""
-        self.compute_hist[self._bin(compute_s)] += 1
-        self.lateness_hist[self._bin(lateness_s)] += 1
+        edges = self._edges_s
+        self.compute_hist[_bisect_left(edges, compute_s)] += 1
+        self.lateness_hist[_bisect_left(edges, lateness_s)] += 1
         self.ticks += 1
         if compute_s > self.compute_max_s:
             self.compute_max_s = compute_s
