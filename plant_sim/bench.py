@@ -199,8 +199,9 @@ class Bench:
         self.flags |= FLAG_RETRACTED
 
     # ------------------------------------------------------------------------------------
-    def _actuator_substep(self, act: Actuator, torque: float, h: float) -> None:
-        """Motor current loop, screw force, load and friction; semi-implicit Euler, end stops."""
+    def _actuator_substep(self, act: Actuator, normal_force: float, torque: float, h: float) -> None:
+        """Motor current loop, screw force, load and friction; semi-implicit Euler, end stops.
+        ``normal_force``: N at act.x, computed at the start of this substep."""
         pa = self.params.actuator
         act.current += (act.current_cmd - act.current) * (h / pa.current_loop_tau)
         lim = pa.current_limit
@@ -210,7 +211,7 @@ class Bench:
             act.current = -lim
         f_m = self.screw_gain * act.current
         act.force_motor = f_m
-        load = self.pack.release_force(act.x, torque)
+        load = self.pack.load_force(act.x, normal_force, torque)
         act.load = load
         if act.stalled:
             act.v = 0.0
@@ -419,8 +420,9 @@ class Bench:
             self.mu2 = f2.kinetic(s2 if s2 >= 0.0 else -s2, self.temp2, self.N2)
             self._power_source_substep(h)
             self._drivetrain_substep(h)
-            self._actuator_substep(self.act1, self.T_c1, h)
-            self._actuator_substep(self.act2, self.T_c2, h)
+            # act.x has not moved since N1/N2 were computed above
+            self._actuator_substep(self.act1, self.N1, self.T_c1, h)
+            self._actuator_substep(self.act2, self.N2, self.T_c2, h)
             self._thermal_substep(h)
         # self-locking (constraint 1 violated): the ramp closes itself under positive torque
         if self.T_c1 > 0.0 and not self.stuck1 and pack.self_locks(self.mu1):

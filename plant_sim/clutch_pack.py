@@ -50,6 +50,15 @@ class BallRampPackModel:
         self.self_lock_mu = self.rb_tan / p.R_c             # constraint 1: mu < R_b tan(alpha)/R_c
         self.touch_offset = 0.0         # fault injection (wear): touch point moved by this [rad]
         self.spring_preload_scale = 1.0  # fault injection (return-spring ageing)
+        # the frozen parameters load_force reads, as plain attributes
+        self._beta_max = p.beta_max
+        self._preload = p.spring_preload
+        self._spring_rate = p.spring_rate
+        self._R_s = p.R_s
+        self._L0 = p.lever_L0
+        self._L_slope = p.lever_L_slope
+        self._R_a = p.R_a
+        self._force_sensor_lever = p.force_sensor_lever
 
     # --- kinematics and maps (functions of theta_BR) -------------------------------------
     def theta_br(self, x_r: float) -> float:
@@ -102,6 +111,21 @@ class BallRampPackModel:
     def release_force(self, x_r: float, torque: float) -> float:
         """Force at the actuator output / force sensor F_r = F_a / lever [N] (Fig 5)."""
         return self.actuator_force(x_r, torque) / self.p.force_sensor_lever
+
+    def load_force(self, x_r: float, normal_force: float, torque: float) -> float:
+        """:meth:`release_force` at x_r given ``normal_force`` = N(x_r), which the bench's substep
+        has already computed [N].
+
+        The physics step calls this four times per tick, so spring_force, spring_arm and
+        force_arm are written out here with their exact expressions (same operations in the same
+        order, hence the same float as ``release_force``; tests/test_plant_physics.py checks it).
+        """
+        theta = x_r * self._theta_per_x
+        b = self._beta_max + self._beta_slope * theta
+        rb_tan = self.rb_tan
+        f_s = self._preload * self.spring_preload_scale + self._spring_rate * theta
+        return ((rb_tan * normal_force - torque + f_s * (self._R_s * math.sin(b) + rb_tan * math.cos(b)))
+                / (rb_tan + (self._L0 + self._L_slope * theta) * self._R_a)) / self._force_sensor_lever
 
     def torque_from_force(self, x_r: float, f_a: float) -> float:
         """Eq 15: T_c = -F_a (L R_a + R_b tan alpha) + F_s (R_s sin beta + R_b tan alpha cos beta)
@@ -164,6 +188,11 @@ class ConventionalPackModel:
     def release_force(self, x_r: float, torque: float) -> float:
         """F_r = F_a / i_lev at the actuator output [N]."""
         return self.actuator_force(x_r, torque) * self._inv_lever / self.p.force_sensor_lever
+
+    def load_force(self, x_r: float, normal_force: float, torque: float) -> float:
+        """:meth:`release_force` at x_r given ``normal_force`` = N(x_r) [N] (the same float)."""
+        x_p = x_r * self._inv_lever
+        return (normal_force + self.spring_force_at(x_p)) * self._inv_lever / self.p.force_sensor_lever
 
     def gain(self, mu: float, theta: float = 0.0) -> float:
         return 1.0

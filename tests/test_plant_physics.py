@@ -316,3 +316,21 @@ def test_drive_line_damping_identified_from_table4(brdct):
     ev = [e for e in np.linalg.eigvals(A) if e.imag > 1e-9][0]
     assert abs(ev) / (2 * math.pi) == pytest.approx(2.55, abs=0.05)
     assert -ev.real / abs(ev) == pytest.approx(0.025, abs=0.002)
+
+
+@pytest.mark.parametrize("variant", ["brdct", "conventional"])
+def test_load_force_is_release_force_bit_for_bit(variant, brdct, conventional):
+    """The substep's load (eq 15 balance, or eq 10 for the conventional pack) with N passed in
+    equals release_force(x_r, T_c) exactly - same float, over the stroke, both torque signs,
+    with the injected spring ageing and touch-point wear."""
+    from plant_sim.clutch_pack import make_pack
+    pack = make_pack(brdct if variant == "brdct" else conventional)
+    for preload_scale, touch in ((1.0, 0.0), (0.8, 0.01)):
+        if variant == "brdct":
+            pack.spring_preload_scale = preload_scale
+            pack.touch_offset = touch
+        for k in range(200):
+            x = 0.02 * k / 199
+            for torque in (-60.0, 0.0, 13.7, 150.0):
+                n = pack.normal_force(x)
+                assert pack.load_force(x, n, torque) == pack.release_force(x, torque), (x, torque)
