@@ -256,8 +256,9 @@ class Bench:
         s2 = self.w_ps - i2 * self.w_d
         eps = self.stick_speed
         R_c = self.R_c
-        cap1 = self.friction1.static(self.temp1, self.N1) * R_c * self.N1
-        cap2 = self.friction2.static(self.temp2, self.N2) * R_c * self.N2
+        # static mu at temp and N of this substep (Bench.step's kinetic_static)
+        cap1 = self.friction1.last_static * R_c * self.N1
+        cap2 = self.friction2.last_static * R_c * self.N2
         kin1 = self.mu1 * R_c * self.N1
         kin2 = self.mu2 * R_c * self.N2
         c1 = -eps < s1 < eps and cap1 > 0.0
@@ -416,8 +417,9 @@ class Bench:
             self.N2 = pack.normal_force(self.act2.x)
             s1 = self.w_ps - self.i1 * self.w_d
             s2 = self.w_ps - self.i2 * self.w_d
-            self.mu1 = f1.kinetic(s1 if s1 >= 0.0 else -s1, self.temp1, self.N1)
-            self.mu2 = f2.kinetic(s2 if s2 >= 0.0 else -s2, self.temp2, self.N2)
+            # also the static mu at the same temperature and N, for _clutch_torques
+            self.mu1 = f1.kinetic_static(s1 if s1 >= 0.0 else -s1, self.temp1, self.N1)
+            self.mu2 = f2.kinetic_static(s2 if s2 >= 0.0 else -s2, self.temp2, self.N2)
             self._power_source_substep(h)
             self._drivetrain_substep(h)
             # act.x has not moved since N1/N2 were computed above

@@ -33,7 +33,7 @@ class FacingFriction:
 
     __slots__ = ("p", "offset", "scale", "level", "R_c", "_inv_area", "_mu0", "_c_T", "_T_ref",
                  "_c_F", "_T_fade", "_d_v", "_v_ref", "_d_p", "_p_ref", "_mu_min", "_mu_max",
-                 "_static")
+                 "_static", "last_static")
 
     def __init__(self, p: FrictionParams, R_c: float | None = None, level: float = 1.0):
         """R_c [m]: effective radius for the sliding speed; default (r_o + r_i)/2 of the facing
@@ -58,6 +58,7 @@ class FacingFriction:
         self._mu_min = p.mu_min
         self._mu_max = p.mu_max
         self._static = p.static_over_kinetic
+        self.last_static = 0.0   # kinetic_static's static coefficient
 
     def contact_pressure(self, normal_force: float) -> float:
         """p = N / A_face [Pa] (uniform pressure over one facing side)."""
@@ -77,6 +78,30 @@ class FacingFriction:
             return self._mu_min
         if mu > self._mu_max:
             return self._mu_max
+        return mu
+
+    def kinetic_static(self, slip_abs: float, temp_c: float, normal_force: float) -> float:
+        """:meth:`kinetic`, and :meth:`static` at the same temperature and N into
+        ``last_static`` (the bench's substep needs both: one evaluation of the temperature and
+        pressure factors). At zero sliding speed the speed factor is exactly 1.0 (finite
+        mu_speed_drop, speed_ref > 0), so both are the floats kinetic/static return."""
+        f_t = 1.0 + self._c_T * (temp_c - self._T_ref)
+        if temp_c > self._T_fade:
+            f_t -= self._c_F * (temp_c - self._T_fade)
+        v = slip_abs * self.R_c
+        f_v = 1.0 - self._d_v * v / (v + self._v_ref)
+        pr = normal_force * self._inv_area if normal_force > 0.0 else 0.0
+        f_p = 1.0 - self._d_p * pr / (pr + self._p_ref)
+        a = self._mu0 * self.level * f_t
+        lo = self._mu_min
+        hi = self._mu_max
+        mu = a * f_p * self.scale + self.offset            # f_v = 1 at zero speed
+        self.last_static = (lo if mu < lo else hi if mu > hi else mu) * self._static
+        mu = a * f_v * f_p * self.scale + self.offset
+        if mu < lo:
+            return lo
+        if mu > hi:
+            return hi
         return mu
 
     def static(self, temp_c: float, normal_force: float = 0.0) -> float:

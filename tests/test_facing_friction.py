@@ -314,3 +314,19 @@ def test_sweep_switches_the_spread_on_per_sample_and_pairs_the_variants():
     assert p.variation == sample_variation(draws[0].spread_seed, load_variant("brdct"))
     assert p.sensors.seed == 1
     assert perturbed_params("brdct", 0.05, 1).variation is None
+
+
+def test_kinetic_static_returns_kinetic_and_static_bit_for_bit(brdct):
+    """The bench substep's one-call mu pair equals kinetic(|slip|, T, N) and static(T, N)
+    exactly, over slip, temperature (through the fade point) and pressure, with the injected
+    offset and scale."""
+    fr = FacingFriction(brdct.friction)
+    for offset, scale in ((0.0, 1.0), (-0.05, 1.3)):
+        fr.offset = offset
+        fr.scale = scale
+        for slip in (0.0, 0.3, 5.0, 80.0, 400.0):
+            for t in (-20.0, 25.0, 90.0, 250.0, 420.0):
+                for n in (0.0, 150.0, 3000.0, 12000.0):
+                    mu = fr.kinetic_static(slip, t, n)
+                    assert mu == fr.kinetic(slip, t, n)
+                    assert fr.last_static == fr.static(t, n)
