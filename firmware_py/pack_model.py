@@ -269,8 +269,12 @@ class BallRampPackModel(PackModel):
                     spring_force_N: float) -> float:
         """Eq 15: T_c = R_b tan(a) N(theta) - F_a (L(theta) R_a + R_b tan a)
         + F_s(theta) (R_s sin b + R_b tan a cos b) [Nm]; no mu."""
-        return (self.rb_tan * normal_force_N - actuator_force_N * self.force_arm(q)
-                + spring_force_N * self.spring_arm(q))
+        # K(theta) and S(theta) written out (force_arm, spring_arm: the same expressions, so the
+        # same floats); the tick evaluates eq 15 for both clutches every 0.5 ms
+        rb_tan = self.rb_tan
+        b = self.beta_max + self.beta_slope * q
+        return (rb_tan * normal_force_N - actuator_force_N * (rb_tan + (self.L0 + self.L_slope * q) * self.R_a)
+                + spring_force_N * (self.R_s * math.sin(b) + rb_tan * math.cos(b)))
 
     def actuator_force_eq15(self, q: float, normal_force_N: float, spring_force_N: float,
                             torque_Nm: float) -> float:
@@ -342,8 +346,11 @@ class BallRampPackModel(PackModel):
         return measured_force_N
 
     def zero_torque_residual(self, q, actuator_force_N, spring_force_N):
-        """Eq 15 with N = 0: F_s S - F_a K."""
-        return spring_force_N * self.spring_arm(q) - actuator_force_N * self.force_arm(q)
+        """Eq 15 with N = 0: F_s S - F_a K (S and K written out as in torque_eq15)."""
+        rb_tan = self.rb_tan
+        b = self.beta_max + self.beta_slope * q
+        return (spring_force_N * (self.R_s * math.sin(b) + rb_tan * math.cos(b))
+                - actuator_force_N * (rb_tan + (self.L0 + self.L_slope * q) * self.R_a))
 
     def mu_deviation(self, mu_measured, mu_table):
         """|mu (eq 14)| - mu_table (eq 34)."""

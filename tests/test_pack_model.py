@@ -118,3 +118,16 @@ def test_variant_decisions_are_the_packs():
     assert BR.model_torque(1.0, 2.0) == 1.0 and CONV.model_torque(1.0, 2.0) == 2.0
     assert CONV.zero_torque_residual(0.01, 500.0, 200.0) == 0.0
     assert CONV.mu_deviation(0.1, 0.4) == 0.0 and BR.mu_deviation(-0.5, 0.4) == pytest.approx(0.1)
+
+
+def test_eq15_written_out_equals_its_arms_bit_for_bit():
+    """torque_eq15 and zero_torque_residual write K(theta) and S(theta) out; they must be the
+    same floats as R_b tan(a) N - F_a force_arm + F_s spring_arm over the stroke."""
+    for k in range(101):
+        q = BR.q_max * k / 100
+        n = BR.normal_force(q)
+        f_s = BR.spring_force(q)
+        for f_a in (0.0, 850.0, 3100.5):
+            assert BR.torque_eq15(q, n, f_a, f_s) == (BR.rb_tan * n - f_a * BR.force_arm(q)
+                                                      + f_s * BR.spring_arm(q))
+            assert BR.zero_torque_residual(q, f_a, f_s) == f_s * BR.spring_arm(q) - f_a * BR.force_arm(q)
