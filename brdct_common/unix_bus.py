@@ -71,6 +71,7 @@ FLAG_FD = 0x04
 FLAG_BRS = 0x08
 FLAG_ESI = 0x10
 MAX_DATAGRAM = HEADER.size + 64
+_new_message = can.Message.__new__
 #: largest datagram a batch (cork/uncork) sends; the receive buffer holds one
 MAX_BATCH = 4096
 # Linux sockaddr_un.sun_path is 108 bytes including the terminating NUL.
@@ -443,19 +444,23 @@ class UnixSocketBus(can.BusABC):
         if is_fd and not self.fd:
             self.dropped_fd_frames += 1
             return None
-        return can.Message(
-            timestamp=timestamp,
-            arbitration_id=arbitration_id,
-            is_extended_id=bool(flags & FLAG_EXTENDED),
-            is_remote_frame=remote,
-            is_fd=is_fd,
-            bitrate_switch=bool(flags & FLAG_BRS),
-            error_state_indicator=bool(flags & FLAG_ESI),
-            dlc=length,
-            data=buf[start:start + payload],
-            channel=self.channel,
-            is_rx=token != self._token,
-        )
+        # What can.Message(timestamp=..., ..., dlc=length, data=<bytearray slice>) stores, slot
+        # by slot: its keyword handling and isinstance checks were a third of the receive cost
+        # of a frame, and every lockstep tick receives several.
+        msg = _new_message(can.Message)
+        msg.timestamp = timestamp
+        msg.arbitration_id = arbitration_id
+        msg.is_extended_id = bool(flags & FLAG_EXTENDED)
+        msg.is_remote_frame = remote
+        msg.is_error_frame = False
+        msg.channel = self.channel
+        msg.is_fd = is_fd
+        msg.is_rx = token != self._token
+        msg.bitrate_switch = bool(flags & FLAG_BRS)
+        msg.error_state_indicator = bool(flags & FLAG_ESI)
+        msg.data = bytearray() if remote else buf[start:start + payload]
+        msg.dlc = length
+        return msg
 
     # ------------------------------------------------------------------ lifecycle
     def shutdown(self) -> None:
