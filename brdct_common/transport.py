@@ -49,7 +49,6 @@ _new_message = can.Message.__new__
 _lock_acquire = type(threading.Lock()).acquire
 _lock_release = type(threading.Lock()).release
 _deque_append = collections.deque.append
-_deque_popleft = collections.deque.popleft
 
 
 def _copy_message(msg: can.Message) -> can.Message:
@@ -115,32 +114,6 @@ class FastVirtualBus(VirtualBus):
                 all_sent = False
         if not all_sent:
             raise can.CanOperationError("Could not send message to one or more recipients")
-
-    def recv(self, timeout: Optional[float] = None) -> Optional[can.Message]:
-        """:meth:`can.BusABC.recv`; a poll (``timeout`` <= 0) without filters takes the frame
-        straight off the queue's deque.
-
-        Why: the lockstep loops poll every tick until the queue is empty; BusABC.recv ->
-        _recv_internal -> Queue.get (timer, condition variable, try/except on Empty) was ~40 %
-        of the in-process bus cost. Same frame, same order, same None on empty; with filters
-        or a blocking timeout it is python-can's own path.
-        """
-        if timeout is None or timeout > 0.0 or self._filters is not None:
-            return super().recv(timeout)
-        self._check_if_open()
-        q = self.queue
-        mutex = q.mutex
-        _lock_acquire(mutex)
-        try:
-            dq = q.queue
-            if not dq:
-                return None
-            msg = _deque_popleft(dq)
-            if q.not_full._waiters:
-                q.not_full.notify()
-            return msg
-        finally:
-            _lock_release(mutex)
 
 
 def vcan_available(channel: str = DEFAULT_SOCKETCAN_CHANNEL) -> bool:
