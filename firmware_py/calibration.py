@@ -193,6 +193,23 @@ class DisturbanceObserverCalibration:
 
 
 @dataclass(frozen=True)
+class FaultDetectionCalibration:
+    """Thresholds of the actuator plausibility checks (firmware_py/actuator_plausibility.py,
+    docs/faults.md): firmware design choices, sized on the nominal campaign runs, not bench values."""
+
+    encoder_force_mu_bound: float      # |mu| bound of the force band admissible at the encoder position
+    encoder_force_tol_rel: float       # band tolerance relative to the force (sensor part friction, model)
+    encoder_force_tol_N: float         # ... plus this [N]
+    encoder_force_ticks: int           # debounce [ticks]
+    encoder_speed_residual_m_per_s: float   # |encoder speed - current/force model speed| limit
+    encoder_observer_tau_s: float      # correction time constant of that model speed
+    seize_net_force_rel: float         # motor force - measured force above friction + this fraction of |F| ...
+    seize_net_force_N: float           # ... + this [N] must move the actuator
+    seize_travel_counts: float         # expected travel [encoder counts] with the encoder standing still
+    seize_frozen_counts: int           # encoder change [counts] still counted as standing still
+
+
+@dataclass(frozen=True)
 class FirmwareCalibration:
     """The whole firmware calibration of one variant (both clutches)."""
 
@@ -205,6 +222,7 @@ class FirmwareCalibration:
     observer: ObserverCalibration
     control: ControlCalibration
     disturbance_observer: DisturbanceObserverCalibration
+    fault_detection: FaultDetectionCalibration
 
     def touch_point_q(self, clutch_index: int) -> float:
         """Touch (kiss) point of clutch 1 or 2 in the pack coordinate q."""
@@ -403,16 +421,28 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.nonnegative("min_force_N"), s.positive("e_max", maximum=0.9))
     s.finish(ignore=("enabled",))
 
+    s = Section(data, source, "fault_detection")
+    fd = FaultDetectionCalibration(
+        s.positive("encoder_force_mu_bound", maximum=1.0), s.nonnegative("encoder_force_tol_rel", maximum=1.0),
+        s.nonnegative("encoder_force_tol_N"), s.integer("encoder_force_ticks", minimum=1, maximum=200),
+        s.positive("encoder_speed_residual_m_per_s"), s.positive("encoder_observer_tau_s"),
+        s.nonnegative("seize_net_force_rel", maximum=1.0), s.nonnegative("seize_net_force_N"),
+        s.positive("seize_travel_counts"), s.integer("seize_frozen_counts", minimum=0, maximum=100))
+    s.finish()
+    if fd.encoder_force_mu_bound < friction.mu_design_max:
+        raise s.error("encoder_force_mu_bound", f"{fd.encoder_force_mu_bound} is below [friction_model].mu_design_max "
+                      f"= {friction.mu_design_max}: a healthy clutch would trip the check")
+
     if "provenance" in data:
         _check_provenance(data["provenance"], source)
 
     for name in data:
         if name not in ("variant", "pack", "encoder", "actuator", "friction_model", "observer",
-                        "control", "disturbance_observer", "provenance"):
+                        "control", "disturbance_observer", "fault_detection", "provenance"):
             raise CalibrationError(f"{source}: [{name}]: unknown section")
 
     return FirmwareCalibration(source, variant, pack, encoder, actuator, friction, observer,
-                               control, dob)
+                               control, dob, fd)
 
 
 PROVENANCE_REQUIRED = ("generated_by", "procedure_version", "date_utc", "bench_params_sha256")

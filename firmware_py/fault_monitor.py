@@ -59,6 +59,11 @@ FAULT_ACT_STALL2 = 27
 FAULT_ACT_SLOW1 = 28
 FAULT_ACT_SLOW2 = 29
 FAULT_SPEED_DROPOUT = 30
+# actuator plausibility (firmware_py/actuator_plausibility.py)
+FAULT_ENC_FORCE1 = 31            # force above what the encoder position allows (lost pulses)
+FAULT_ENC_FORCE2 = 32
+FAULT_ACT_SEIZED1 = 33           # unbalanced motor force, encoder standing still
+FAULT_ACT_SEIZED2 = 34
 # warnings (never latched, never drive the phase machine)
 WARN_RX_LOST = 40
 WARN_RX_CRC = 41
@@ -81,6 +86,9 @@ FAULT_NAMES = {FAULT_NONE: "none", FAULT_INPUT_TIMEOUT: "input frames timed out"
                FAULT_ACT_STALL1: "clutch-1 actuator stalled", FAULT_ACT_STALL2: "clutch-2 actuator stalled",
                FAULT_ACT_SLOW1: "clutch-1 actuator slow", FAULT_ACT_SLOW2: "clutch-2 actuator slow",
                FAULT_SPEED_DROPOUT: "speed sensors dropped out",
+               FAULT_ENC_FORCE1: "clutch-1 encoder implausible against force",
+               FAULT_ENC_FORCE2: "clutch-2 encoder implausible against force",
+               FAULT_ACT_SEIZED1: "clutch-1 actuator seized", FAULT_ACT_SEIZED2: "clutch-2 actuator seized",
                WARN_RX_LOST: "frames lost", WARN_RX_CRC: "frames with CRC error",
                WARN_RX_SEQUENCE: "frames repeated/out of order", WARN_RX_LATE: "sensor frames late",
                WARN_RX_FLOOD: "unknown frames (babbling node)", WARN_MU_DEVIATION: "mu deviates from model",
@@ -92,7 +100,8 @@ _BIT = {FAULT_INPUT_TIMEOUT: 1, FAULT_PHASE_TIMEOUT: 1, FAULT_FORCE1: 2, FAULT_F
         FAULT_FORCE_STUCK1: 64, FAULT_FORCE_NOISY1: 64, FAULT_FORCE_STUCK2: 128, FAULT_FORCE_NOISY2: 128,
         FAULT_POS_FORCE1: 256, FAULT_POS_FORCE2: 512,
         FAULT_ACT_STALL1: 1024, FAULT_ACT_SLOW1: 1024, FAULT_ACT_STALL2: 2048, FAULT_ACT_SLOW2: 2048,
-        FAULT_SPEED_DROPOUT: 4096,
+        FAULT_SPEED_DROPOUT: 4096, FAULT_ENC_FORCE1: 256, FAULT_ENC_FORCE2: 512,
+        FAULT_ACT_SEIZED1: 1024, FAULT_ACT_SEIZED2: 2048,
         WARN_RX_LOST: 8192, WARN_RX_CRC: 8192, WARN_RX_SEQUENCE: 8192, WARN_RX_LATE: 8192,
         WARN_RX_FLOOD: 8192, WARN_MU_DEVIATION: 16384, WARN_SPRING_MODEL: 16384,
         WARN_TOUCH_POINT: 32768}
@@ -298,6 +307,16 @@ class FaultMonitor:
             self._cond(FAULT_ACT_STALL1 + k, stall)
         if slow or cnt[FAULT_ACT_SLOW1 + k]:
             self._cond(FAULT_ACT_SLOW1 + k, slow)
+
+    def check_actuator_plausibility(self, k: int, encoder_bad: bool, seized: bool, encoder_ticks: int) -> None:
+        """Debounce the two actuator plausibility conditions of clutch k (0/1) from
+        :class:`~firmware_py.actuator_plausibility.ActuatorPlausibility`: encoder against force
+        for ``encoder_ticks``; the seize condition is its own debounce (an expected travel)."""
+        cnt = self._cnt
+        if encoder_bad or cnt[FAULT_ENC_FORCE1 + k]:
+            self._cond(FAULT_ENC_FORCE1 + k, encoder_bad, encoder_ticks)
+        if seized or cnt[FAULT_ACT_SEIZED1 + k]:
+            self._cond(FAULT_ACT_SEIZED1 + k, seized, 1)
 
     def check_speeds(self, sensors_valid: bool, w_ps: float, w_c1: float, w_c2: float,
                      driving: bool = False) -> None:

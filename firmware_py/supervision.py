@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from brdct_common.rx_monitor import RxMonitor
 
+from .actuator_plausibility import ActuatorPlausibility
 from .fault_monitor import REQ_RESET_FAULT, FaultMonitor
 from .phases import Phase, PhaseLimits, PhaseMachine
 from .strategy import ShiftStrategy
@@ -29,6 +30,9 @@ class Supervision:
         self.est = estimation
         self.control = control
         self.faults = FaultMonitor(strategy, tick_s)
+        # encoder/force and seize checks (issue 11 sec 4) on the controllers' calibration
+        self.plaus = ActuatorPlausibility(control.act1.cal, tick_s)
+        self._plaus_update = self.plaus.update
         # touch-point adaptation between shifts (sec 4), on the maps shared by observer and loops
         self.tpa = TouchPointAdaptation(estimation.obs1, estimation.obs2, (control.act1,),
                                         (control.act2, control.act2_mu), friction_mu_model)
@@ -54,6 +58,11 @@ class Supervision:
         f.update(ok, st.enc1, st.enc2, st.f1_meas, st.f2_meas, pin.w_ps, pin.inputs_valid)
         f.check_clutch(0, self._obs1, a1, ok, st.commanding)
         f.check_clutch(1, self._obs2, a2, ok, st.commanding)
+        pl = self.plaus
+        self._plaus_update(0, self._obs1, a1, ok, st.commanding)
+        self._plaus_update(1, self._obs2, a2, ok, st.commanding)
+        f.check_actuator_plausibility(0, pl.encoder_bad[0], pl.seized[0], pl.encoder_ticks)
+        f.check_actuator_plausibility(1, pl.encoder_bad[1], pl.seized[1], pl.encoder_ticks)
         T_ps = st.T_ps_cmd
         f.check_speeds(ok, pin.w_ps, pin.w_c1, pin.w_c2, T_ps > 5.0 or T_ps < -5.0)
         if self.tpa.adapted:

@@ -62,7 +62,7 @@ DESIGN_KEYS = {
                      "actuator": ("screw_lead_m", "torque_constant_Nm_per_A", "travel_max_m", "current_loop_tau_s"),
                      "encoder": ("pulses_per_rev", "quadrature")},
 }
-FIRMWARE_CHOICE_SECTIONS = ("observer", "control", "disturbance_observer")
+FIRMWARE_CHOICE_SECTIONS = ("observer", "control", "disturbance_observer", "fault_detection")
 FIRMWARE_CHOICE_KEYS = {"actuator": ("current_limit_A",),
                         "friction_model": ("mu_design_min", "mu_design_max")}
 

@@ -1,0 +1,204 @@
+"""Actuator plausibility (issue 11 sec 4): the encoder against the force sensor and the pack
+kinematics, and the actuator's motion against its motor current. Two checks per clutch, run by
+the supervision stage every tick after the fault monitor's own checks; their conditions are
+debounced and latched by the fault monitor (codes 31/32 and 33/34, docs/faults.md).
+
+* **Encoder against force (lost pulses, codes 31/32).** Above the touch point the pack's force
+  at the actuator is a function of the position alone, up to the clutch torque, which the facing
+  bounds: eq 8 / eq 12 solved for F_a (``PackModel.actuator_force_model``),
+
+      F_a(theta, mu) = (N(theta) (R_b tan a - mu R_c) + F_s(theta) S(theta)) / K(theta),
+
+  with |mu| <= ``encoder_force_mu_bound`` (above the design maximum; a locked clutch uses less).
+  The largest force the position allows is F_a(theta, -mu_bound) (negative torque: the ball ramp
+  pushes back). On the conventional pack eq 10 (F_a = N + F_s) has no torque term: the lever
+  model gives one force per position. A measured F_a above that bound by more than
+  ``encoder_force_tol_rel`` |F| + ``encoder_force_tol_N`` means the encoder under-reads the
+  travel (lost pulses) or the force sensor over-reads; the check is one-sided on purpose: wear
+  and an aged return spring make the pack carry *less* force at a position than the model, and
+  they are warnings (45/47), not faults. The cushion is stiff (k1 ~ 3 MN/m), so a few hundred
+  lost counts already move the bound by hundreds of N: the check needs no long debounce.
+* **Seized actuator (codes 33/34).** While the actuator is under closed-loop current control,
+  the motor force k_F i (i: the commanded current through the driver's first-order current
+  loop, ``current_loop_tau_s``) minus the measured output force is the force that accelerates
+  the screw (m_eq). If that unbalance exceeds the static friction plus a margin
+  (``seize_net_force_rel`` |F| + ``seize_net_force_N``, for k_F and current-loop model errors),
+  the screw must move: the expected travel s = double integral of (F_net -+ (F_c + margin)) / m_eq
+  from the last encoder step, starting with the encoder speed there if it points against the
+  unbalance (a reversing actuator stands still for a few ticks at its turn), else from rest (which
+  under-predicts the travel), is accumulated while the encoder stands still (moved at most
+  ``seize_frozen_counts``); |s| above ``seize_travel_counts`` means seized. A moving encoder
+  restarts the integral. This does not need the loop's position error
+  or a saturated current, so it works in every phase and in the force/torque loops of an engaged
+  clutch, where a stiff pack legitimately holds the encoder still -- but then with balanced forces.
+
+Per-tick code is allocation-free: floats, ints and two-element lists made at start-up.
+"""
+from __future__ import annotations
+
+import math
+
+from .calibration import FirmwareCalibration
+
+_OPEN = 0                      # ActuatorMode.OPEN: the driver retracts open-loop (current unknown)
+_ENDSTOP_COUNTS = 30           # near the retracted end stop the screw rests on the stop
+
+
+class ActuatorPlausibility:
+    """Both clutches' encoder/force and seize checks. ``update`` returns nothing; the results are
+    :attr:`encoder_bad` and :attr:`seized` (per clutch index 0/1) for the fault monitor."""
+
+    def __init__(self, cal: FirmwareCalibration, tick_s: float):
+        fd = cal.fault_detection
+        a = cal.actuator
+        self.mu_bound = fd.encoder_force_mu_bound
+        self.tol_rel = fd.encoder_force_tol_rel
+        self.tol_N = fd.encoder_force_tol_N
+        self.encoder_ticks = fd.encoder_force_ticks
+        self.net_rel = fd.seize_net_force_rel
+        self.net_N = fd.seize_net_force_N + a.coulomb_friction_N
+        self.frozen_counts = fd.seize_frozen_counts
+        self.kF = a.force_per_amp_N_per_A
+        self.i_max = a.current_limit_A
+        self.dt = tick_s
+        self.inv_m = 1.0 / a.equivalent_mass_kg
+        self.travel_per_count = a.screw_lead_m / cal.encoder.counts_per_rev
+        self.seize_travel_m = fd.seize_travel_counts * self.travel_per_count
+        self.i_alpha = 1.0 - math.exp(-tick_s / a.current_loop_tau_s)
+        self.v_residual_max = fd.encoder_speed_residual_m_per_s
+        self.v_gain = tick_s / fd.encoder_observer_tau_s
+        self.fc = a.coulomb_friction_N
+        self.c_v = a.viscous_friction_Ns_per_m
+        # the loops never ask for more than the approach speed; above it (x1.2) the driver's
+        # voltage limit, which the firmware does not know, may cap the speed: the model stops there
+        self.v_cap = 1.2 * cal.control.approach_speed_m_per_s
+        # state per clutch
+        self.i_est = [0.0, 0.0]            # driver current estimate [A]
+        self.enc_ref = [0, 0]              # encoder count at the start of the standstill
+        self.v_exp = [0.0, 0.0]            # speed the unbalance should have produced [m/s]
+        self.s_exp = [0.0, 0.0]            # travel it should have produced [m]
+        self.excess_N = [0.0, 0.0]         # last force residual of the encoder check [N] (> 0: implausible)
+        self.enc_prev = [0, 0]             # encoder count of the last tick
+        self.v_model = [0.0, 0.0]          # screw speed from motor current and force [m/s]
+        self.v_residual = [0.0, 0.0]       # encoder speed - v_model [m/s]
+        self.judged = [False, False]       # the current was known this tick (closed-loop command)
+        self.net_force_N = [0.0, 0.0]      # last unbalanced force k_F i - F [N]
+        self.encoder_bad = [False, False]
+        self.seized = [False, False]
+
+    def update(self, k: int, obs, ctrl, sensors_valid: bool, commanding: bool) -> None:
+        """Clutch k (0/1): ``obs`` its torque observer (updated this tick), ``ctrl`` the actuator
+        controller in effect (``current_cmd_A``, ``mode``, ``velocity``: last tick's command,
+        which the sensors of this tick have seen); ``commanding``: that command was sent (not
+        FAULT_SAFE)."""
+        if not sensors_valid:
+            self.encoder_bad[k] = False
+            self.seized[k] = False
+            return
+        enc = obs.encoder_count
+        v_enc = (enc - self.enc_prev[k]) * self.travel_per_count / self.dt
+        self.enc_prev[k] = enc
+        judged = commanding and ctrl.mode != _OPEN and enc > _ENDSTOP_COUNTS
+        if judged and not self.judged[k]:
+            self.v_model[k] = v_enc            # (re)start the model speed at the encoder's
+        self.judged[k] = judged
+        if judged:
+            i = ctrl.current_cmd_A
+            lim = self.i_max
+            if i > lim:
+                i = lim
+            elif i < -lim:
+                i = -lim
+            self.i_est[k] += (i - self.i_est[k]) * self.i_alpha
+            self.net_force_N[k] = self.kF * self.i_est[k] - obs.F_measured
+        else:
+            # open-loop retract (or nothing sent): the current is not known
+            self.i_est[k] = 0.0
+            self.net_force_N[k] = 0.0
+            self.v_residual[k] = 0.0
+        bad = self._encoder_force(k, obs)
+        if judged:
+            bad = self._encoder_speed(k, v_enc) or bad
+        self.encoder_bad[k] = bad
+        self._seize(k, obs, ctrl, judged)
+
+    def _encoder_force(self, k: int, obs) -> None:
+        m = obs.maps
+        q = obs.theta_br
+        if q <= m.q_touch:
+            # below the touch point the fault monitor's zero-torque residual checks eq 15
+            self.excess_N[k] = 0.0
+            return False
+        f_hi = m.actuator_force_model(q, -self.mu_bound)       # eq 8/12 (eq 10 conventional)
+        f = obs.F_a
+        e = f - f_hi - (self.tol_rel * (f if f >= 0.0 else -f) + self.tol_N)
+        self.excess_N[k] = e
+        return e > 0.0
+
+    def _encoder_speed(self, k: int, v_enc: float) -> bool:
+        """Encoder speed against the screw's equation of motion m_eq dv/dt = k_F i - F - friction,
+        integrated from the motor current and the measured force and pulled toward the encoder
+        speed with ``encoder_observer_tau_s``. Lost pulses at a rate r [counts/s] shift the encoder
+        speed by r x travel per count at once (40 000 counts/s: 67 mm/s), which no force explains;
+        the residual decays with the time constant, so a 4-tick debounce sees it."""
+        v = self.v_model[k]
+        net = self.net_force_N[k]
+        fc = self.fc
+        if v > 0.0:
+            net -= fc + self.c_v * v
+        elif v < 0.0:
+            net += fc - self.c_v * v
+        elif -fc <= net <= fc:
+            net = 0.0                          # static friction holds
+        else:
+            net -= fc if net > 0.0 else -fc
+        v_new = v + net * self.inv_m * self.dt
+        if (v > 0.0 and v_new < 0.0) or (v < 0.0 and v_new > 0.0):
+            v_new = 0.0                        # friction cannot reverse the motion
+        cap = self.v_cap
+        if v_new > cap:
+            v_new = cap
+        elif v_new < -cap:
+            v_new = -cap
+        r = v_enc - v_new
+        self.v_residual[k] = r
+        self.v_model[k] = v_new + r * self.v_gain
+        return r > self.v_residual_max or r < -self.v_residual_max
+
+    def _seize(self, k: int, obs, ctrl, judged: bool) -> None:
+        enc = obs.encoder_count
+        if not judged:
+            self._restart(k, enc, 0.0)
+            return
+        f = obs.F_measured
+        net = self.net_force_N[k]
+        d = enc - self.enc_ref[k]
+        if d > self.frozen_counts or d < -self.frozen_counts:
+            # a speed against the unbalance is still to be braked (the actuator turns, and stands
+            # still at the turn); a speed along it is taken as 0, which under-predicts the travel
+            v = ctrl.velocity
+            self._restart(k, enc, v if v * net < 0.0 else 0.0)
+            return
+        thr = self.net_N + self.net_rel * (f if f >= 0.0 else -f)
+        if net > thr:
+            self.v_exp[k] += (net - thr) * self.inv_m * self.dt
+        elif net < -thr:
+            self.v_exp[k] += (net + thr) * self.inv_m * self.dt
+        else:
+            # within the threshold friction may hold the screw: no speed to expect
+            self.v_exp[k] = 0.0
+        s_k = self.s_exp[k] + self.v_exp[k] * self.dt
+        self.s_exp[k] = s_k
+        # only travel the unbalance itself drives counts (not a speed still being braked)
+        self.seized[k] = (s_k > self.seize_travel_m and net > thr) or (s_k < -self.seize_travel_m and net < -thr)
+
+    def _restart(self, k: int, enc: int, v: float) -> None:
+        """The encoder moved: a new standstill window starts at count ``enc`` with the encoder
+        speed ``v`` [m/s] (a reversing actuator stands still for a few ticks at the turn)."""
+        self.enc_ref[k] = enc
+        self.v_exp[k] = v
+        self.s_exp[k] = 0.0
+        self.seized[k] = False
+
+
+__all__ = ["ActuatorPlausibility"]

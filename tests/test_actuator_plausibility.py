@@ -1,0 +1,285 @@
+"""Actuator plausibility (firmware_py/actuator_plausibility.py, docs/faults.md): the encoder
+against the force sensor and the pack kinematics, and the actuator's motion against its motor
+current, on the shipped calibrations of both variants, with the real torque observer and actuator
+controller objects the firmware uses. Then the fault monitor's debounce/latch of the new codes
+and the calibration's validation of the new [fault_detection] section."""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+
+import pytest
+
+from firmware_py import fault_monitor as fm
+from firmware_py.actuator_control import ActuatorMode, ClutchActuatorController
+from firmware_py.actuator_plausibility import ActuatorPlausibility
+from firmware_py.calibration import (CalibrationError, calibration_from_dict, default_calibration_path,
+                                     load_calibration)
+from firmware_py.strategy import load_strategy
+from firmware_py.torque_observer import ClutchTorqueObserver
+
+TICK = 0.0005
+VARIANTS = ("brdct", "conventional")
+
+
+def _parts(variant):
+    cal = load_calibration(default_calibration_path(variant))
+    obs = ClutchTorqueObserver(cal, 1)
+    ctrl = ClutchActuatorController(cal, 1, observer=obs)
+    return cal, obs, ctrl, ActuatorPlausibility(cal, TICK)
+
+
+def _count_of(obs, q):
+    m = obs.maps
+    return int(round(m.travel_from_q(q) / m.travel_per_count))
+
+
+def _engaged_q(obs, normal_force_N=3000.0):
+    return obs.maps.q_from_normal_force(normal_force_N)
+
+
+# --- encoder against force ------------------------------------------------------------------
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_consistent_force_at_any_facing_mu_is_plausible(variant):
+    """At an engaged position the force the pack carries for any mu within the design range
+    (eq 8/12; eq 10 on the conventional pack) is accepted: no fault from a healthy clutch."""
+    cal, obs, ctrl, pl = _parts(variant)
+    q = _engaged_q(obs)
+    enc = _count_of(obs, q)
+    q_enc = obs.maps.q_from_travel(enc * obs.maps.travel_per_count)
+    for mu in (-cal.friction_model.mu_design_max, 0.0, cal.friction_model.mu_design_max):
+        f = obs.maps.actuator_force_model(q_enc, mu) / obs.maps.force_lever
+        obs.update(enc, f)
+        pl.update(0, obs, ctrl, True, False)
+        assert not pl.encoder_bad[0], (mu, pl.excess_N[0])
+        assert pl.excess_N[0] < 0.0
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_lost_pulses_under_a_loaded_pack_are_implausible(variant):
+    """The encoder under-reads by 300 counts (0.5 mm of release travel) while the force sensor
+    still reads the pack's force at the true position: the force exceeds what the encoder position
+    allows at any facing mu (the cushion is stiff), so the check fires at once."""
+    cal, obs, ctrl, pl = _parts(variant)
+    q = _engaged_q(obs)
+    f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
+    obs.update(_count_of(obs, q) - 300, f)
+    pl.update(0, obs, ctrl, True, False)
+    assert pl.encoder_bad[0] and pl.excess_N[0] > 0.0
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_check_is_one_sided_wear_and_spring_ageing_read_low(variant):
+    """A pack carrying less force than modelled at its position (worn facing: the touch point moved
+    out; an aged return spring) is not a fault of this check (those are the warnings 45/47)."""
+    cal, obs, ctrl, pl = _parts(variant)
+    q = _engaged_q(obs)
+    obs.update(_count_of(obs, q) + 600, obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever)
+    pl.update(0, obs, ctrl, True, False)
+    assert not pl.encoder_bad[0]
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_below_the_touch_point_left_to_the_zero_torque_residual(variant):
+    """Below the touch point this check is off (the fault monitor's eq-15 residual covers it)."""
+    cal, obs, ctrl, pl = _parts(variant)
+    obs.update(_count_of(obs, 0.5 * obs.maps.q_touch), 1900.0)
+    pl.update(0, obs, ctrl, True, False)
+    assert not pl.encoder_bad[0] and pl.excess_N[0] == 0.0
+
+
+def test_invalid_sensors_clear_both_conditions():
+    cal, obs, ctrl, pl = _parts("brdct")
+    pl.encoder_bad[0] = pl.seized[0] = True
+    pl.update(0, obs, ctrl, False, True)
+    assert not pl.encoder_bad[0] and not pl.seized[0]
+
+
+# --- seized actuator -----------------------------------------------------------------------
+def _hold(variant, net_N, ticks, enc_step=0, mode=ActuatorMode.TORQUE, commanding=True, velocity=0.0):
+    """Hold the encoder (or step it by enc_step counts per tick) at an engaged position with a
+    motor current that leaves ``net_N`` of unbalanced force; returns (first seized tick or -1, pl)."""
+    cal, obs, ctrl, pl = _parts(variant)
+    q = _engaged_q(obs)
+    enc = _count_of(obs, q)
+    f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
+    ctrl.mode = int(mode)
+    ctrl.current_cmd_A = (f + net_N) / pl.kF
+    ctrl.velocity = velocity
+    first = -1
+    for t in range(ticks):
+        obs.update(enc + t * enc_step, f)
+        pl.update(0, obs, ctrl, True, commanding)
+        if pl.seized[0] and first < 0:
+            first = t
+    return first, pl
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_unbalanced_motor_force_with_a_still_encoder_is_a_seized_actuator(variant):
+    """400 N of unbalanced force (motor k_F i minus the measured output force) accelerates the
+    200 kg equivalent screw mass at ~1.5 m/s^2 after friction and margin; a free screw would
+    have moved the 20-count threshold (33 um) within ~8 ms. The encoder stands still: seized,
+    detected within 20 ms (the issue's limit) and not before the physics allows (> 2 ms)."""
+    first, pl = _hold(variant, 400.0, 60)
+    f = 0.0
+    assert first > 0
+    t_s = first * TICK
+    assert 0.002 < t_s < 0.020, t_s
+    # the expected travel at detection is just above the threshold (no early trip)
+    assert abs(pl.s_exp[0]) > pl.seize_travel_m
+    del f
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_balanced_or_friction_sized_force_never_trips(variant):
+    """A force balance within static friction plus the margin holds a healthy screw still: no
+    seize however long it lasts (a stiff pack held by the force loop)."""
+    first, pl = _hold(variant, 0.9 * (pl_thr := 40.0 + 8.0), 400)
+    assert first < 0
+    first, _ = _hold(variant, -30.0, 400)
+    assert first < 0
+
+
+def test_moving_encoder_restarts_the_window():
+    """An encoder that keeps stepping (3 counts per tick, ~10 mm/s) is a moving actuator, whatever
+    the current: never seized."""
+    first, pl = _hold("brdct", 800.0, 200, enc_step=3)
+    assert first < 0 and pl.s_exp[0] == 0.0
+
+
+@pytest.mark.parametrize("mode,commanding", [(ActuatorMode.OPEN, True), (ActuatorMode.TORQUE, False)])
+def test_open_loop_retract_or_safe_state_is_not_judged(mode, commanding):
+    """While the driver retracts open-loop (mode OPEN) or nothing is commanded (FAULT_SAFE) the
+    current is unknown: no seize condition, current estimate 0."""
+    first, pl = _hold("brdct", 800.0, 200, mode=mode, commanding=commanding)
+    assert first < 0 and pl.i_est[0] == 0.0
+
+
+def test_a_speed_against_the_unbalance_is_braked_first():
+    """An actuator turning (moving at 10 mm/s against a 400 N unbalance when the encoder stops)
+    first has to brake: the detection comes later than from rest, not earlier (no false trip at
+    a reversal)."""
+    from_rest, _ = _hold("brdct", 400.0, 80)
+    cal, obs, ctrl, pl = _parts("brdct")
+    q = _engaged_q(obs)
+    enc = _count_of(obs, q)
+    f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = (f + 400.0) / pl.kF
+    ctrl.velocity = -0.01
+    obs.update(enc + 10, f)        # the last encoder step, at speed -10 mm/s
+    pl.update(0, obs, ctrl, True, True)
+    first = -1
+    for t in range(200):
+        obs.update(enc + 10, f)
+        pl.update(0, obs, ctrl, True, True)
+        if pl.seized[0]:
+            first = t
+            break
+    assert first > from_rest
+
+
+def test_current_command_is_clamped_to_the_driver_limit():
+    """A command beyond the calibration's current limit is not believed: the estimate saturates."""
+    cal, obs, ctrl, pl = _parts("brdct")
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    for sign in (1.0, -1.0):
+        ctrl.current_cmd_A = sign * 10.0 * cal.actuator.current_limit_A
+        for _ in range(40):
+            obs.update(2000, 0.0)
+            pl.update(0, obs, ctrl, True, True)
+        assert abs(pl.i_est[0]) <= cal.actuator.current_limit_A + 1e-9
+        assert math.isclose(abs(pl.i_est[0]), cal.actuator.current_limit_A, rel_tol=1e-6)
+
+
+def test_end_stop_is_not_judged():
+    """On the retracted end stop the screw rests on the stop: no seize condition."""
+    cal, obs, ctrl, pl = _parts("brdct")
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = -5.0
+    for _ in range(200):
+        obs.update(10, 100.0)
+        pl.update(0, obs, ctrl, True, True)
+        assert not pl.seized[0]
+
+
+# --- fault monitor: debounce, latch, flags ------------------------------------------------
+def _monitor():
+    s = load_strategy()
+    f = fm.FaultMonitor(s, TICK)
+    return f
+
+
+def _tick(f, k=0, enc_bad=False, seized=False, ticks=4, reset=False):
+    f.reset_requested = reset
+    f.update(True, 1000, 1000, 100.0 + (f.ticks % 3), 100.0 + (f.ticks % 2), 10.0, True)
+    f.check_actuator_plausibility(k, enc_bad, seized, ticks)
+    return f.finish_tick()
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_encoder_force_condition_latches_after_its_debounce(k):
+    """Code 31/32 latches after ``encoder_force_ticks`` consecutive ticks, not before; an
+    interruption restarts the count; the FaultFlags bit is the encoder/force group's."""
+    f = _monitor()
+    for _ in range(3):
+        assert _tick(f, k, enc_bad=True) == 0
+    _tick(f, k)
+    for _ in range(3):
+        assert _tick(f, k, enc_bad=True) == 0
+    assert _tick(f, k, enc_bad=True) == fm.FAULT_ENC_FORCE1 + k
+    assert f.flags & (256 << k)
+    assert f.status_code == fm.FAULT_ENC_FORCE1 + k
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_seize_condition_latches_at_once_and_recovers_by_reset_only(k):
+    """Code 33/34 latches on the first seized tick (the expected travel is the debounce); it
+    stays latched when the condition goes, and RESET_FAULT clears it only then."""
+    f = _monitor()
+    assert _tick(f, k, seized=True) == fm.FAULT_ACT_SEIZED1 + k
+    assert f.flags & (1024 << k)
+    assert _tick(f, k, seized=True, reset=True) == fm.FAULT_ACT_SEIZED1 + k   # still active
+    assert _tick(f, k) == fm.FAULT_ACT_SEIZED1 + k                            # gone, no reset
+    assert _tick(f, k, reset=True) == 0
+    assert f.flags == 0
+
+
+def test_new_codes_are_safety_codes_with_names():
+    for c in (fm.FAULT_ENC_FORCE1, fm.FAULT_ENC_FORCE2, fm.FAULT_ACT_SEIZED1, fm.FAULT_ACT_SEIZED2):
+        assert c in fm.SAFETY_CODES and c < 40 and fm.FAULT_NAMES[c]
+
+
+# --- calibration ---------------------------------------------------------------------------
+def _raw(variant="brdct"):
+    with default_calibration_path(variant).open("rb") as fh:
+        return tomllib.load(fh)
+
+
+@pytest.mark.parametrize("key,value,match", [
+    ("encoder_force_mu_bound", 0.4, "mu_design_max"),
+    ("encoder_force_mu_bound", 1.5, "encoder_force_mu_bound"),
+    ("encoder_force_ticks", 0, "encoder_force_ticks"),
+    ("seize_travel_counts", 0.0, "seize_travel_counts"),
+    ("seize_net_force_N", -1.0, "seize_net_force_N"),
+])
+def test_fault_detection_section_is_validated(key, value, match):
+    """Bad thresholds are refused with the file, section and field named."""
+    d = copy.deepcopy(_raw())
+    d["fault_detection"][key] = value
+    with pytest.raises(CalibrationError, match=match) as ei:
+        calibration_from_dict(d, "cal.toml")
+    assert "cal.toml" in str(ei.value) and "fault_detection" in str(ei.value)
+
+
+def test_fault_detection_section_is_required_and_closed():
+    d = copy.deepcopy(_raw())
+    del d["fault_detection"]
+    with pytest.raises(CalibrationError, match="fault_detection"):
+        calibration_from_dict(d, "cal.toml")
+    d = copy.deepcopy(_raw())
+    d["fault_detection"]["typo_key"] = 1.0
+    with pytest.raises(CalibrationError, match="typo_key"):
+        calibration_from_dict(d, "cal.toml")
