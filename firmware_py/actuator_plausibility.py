@@ -82,6 +82,7 @@ class ActuatorPlausibility:
         self.v_model = [0.0, 0.0]          # screw speed from motor current and force [m/s]
         self.v_residual = [0.0, 0.0]       # encoder speed - v_model [m/s]
         self.judged = [False, False]       # the current was known this tick (closed-loop command)
+        self.have_prev = [False, False]    # enc_prev is from the last tick (valid sensors)
         self.net_force_N = [0.0, 0.0]      # last unbalanced force k_F i - F [N]
         self.encoder_bad = [False, False]
         self.seized = [False, False]
@@ -94,11 +95,14 @@ class ActuatorPlausibility:
         if not sensors_valid:
             self.encoder_bad[k] = False
             self.seized[k] = False
+            self.judged[k] = False
+            self.have_prev[k] = False          # no encoder speed across a gap
             return
         enc = obs.encoder_count
         v_enc = (enc - self.enc_prev[k]) * self.travel_per_count / self.dt
         self.enc_prev[k] = enc
-        judged = commanding and ctrl.mode != _OPEN and enc > _ENDSTOP_COUNTS
+        judged = commanding and ctrl.mode != _OPEN and enc > _ENDSTOP_COUNTS and self.have_prev[k]
+        self.have_prev[k] = True
         if judged and not self.judged[k]:
             self.v_model[k] = v_enc            # (re)start the model speed at the encoder's
         self.judged[k] = judged
@@ -125,8 +129,9 @@ class ActuatorPlausibility:
     def _encoder_force(self, k: int, obs) -> None:
         m = obs.maps
         q = obs.theta_br
-        if q <= m.q_touch:
-            # below the touch point the fault monitor's zero-torque residual checks eq 15
+        if q <= m.q_touch and m.has_mu_free:
+            # below the touch point the fault monitor's zero-torque residual checks eq 15 (the
+            # conventional pack has none: there the lever model F_a = F_s is this check's)
             self.excess_N[k] = 0.0
             return False
         f_hi = m.actuator_force_model(q, -self.mu_bound)       # eq 8/12 (eq 10 conventional)
@@ -163,7 +168,9 @@ class ActuatorPlausibility:
         r = v_enc - v_new
         self.v_residual[k] = r
         self.v_model[k] = v_new + r * self.v_gain
-        return r > self.v_residual_max or r < -self.v_residual_max
+        # an encoder standing still against the model is the seize check's (a stuck screw and a
+        # stuck encoder look alike there; the force tells them apart on a loaded pack)
+        return (r > self.v_residual_max or r < -self.v_residual_max) and v_enc != 0.0
 
     def _seize(self, k: int, obs, ctrl, judged: bool) -> None:
         enc = obs.encoder_count

@@ -60,7 +60,7 @@ FAULT_ACT_SLOW1 = 28
 FAULT_ACT_SLOW2 = 29
 FAULT_SPEED_DROPOUT = 30
 # actuator plausibility (firmware_py/actuator_plausibility.py)
-FAULT_ENC_FORCE1 = 31            # force above what the encoder position allows (lost pulses)
+FAULT_ENC_FORCE1 = 31            # actuator motion implausible: encoder vs motor current and force (lost pulses, slow screw)
 FAULT_ENC_FORCE2 = 32
 FAULT_ACT_SEIZED1 = 33           # unbalanced motor force, encoder standing still
 FAULT_ACT_SEIZED2 = 34
@@ -86,8 +86,8 @@ FAULT_NAMES = {FAULT_NONE: "none", FAULT_INPUT_TIMEOUT: "input frames timed out"
                FAULT_ACT_STALL1: "clutch-1 actuator stalled", FAULT_ACT_STALL2: "clutch-2 actuator stalled",
                FAULT_ACT_SLOW1: "clutch-1 actuator slow", FAULT_ACT_SLOW2: "clutch-2 actuator slow",
                FAULT_SPEED_DROPOUT: "speed sensors dropped out",
-               FAULT_ENC_FORCE1: "clutch-1 encoder implausible against force",
-               FAULT_ENC_FORCE2: "clutch-2 encoder implausible against force",
+               FAULT_ENC_FORCE1: "clutch-1 encoder implausible (current/force)",
+               FAULT_ENC_FORCE2: "clutch-2 encoder implausible (current/force)",
                FAULT_ACT_SEIZED1: "clutch-1 actuator seized", FAULT_ACT_SEIZED2: "clutch-2 actuator seized",
                WARN_RX_LOST: "frames lost", WARN_RX_CRC: "frames with CRC error",
                WARN_RX_SEQUENCE: "frames repeated/out of order", WARN_RX_LATE: "sensor frames late",

@@ -16,6 +16,7 @@ from firmware_py.actuator_control import ActuatorMode, ClutchActuatorController
 from firmware_py.actuator_plausibility import ActuatorPlausibility
 from firmware_py.calibration import (CalibrationError, calibration_from_dict, default_calibration_path,
                                      load_calibration)
+from firmware_py.cli import DEFAULT_STRATEGY
 from firmware_py.strategy import load_strategy
 from firmware_py.torque_observer import ClutchTorqueObserver
 
@@ -56,17 +57,69 @@ def test_consistent_force_at_any_facing_mu_is_plausible(variant):
         assert pl.excess_N[0] < 0.0
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
-def test_lost_pulses_under_a_loaded_pack_are_implausible(variant):
-    """The encoder under-reads by 300 counts (0.5 mm of release travel) while the force sensor
-    still reads the pack's force at the true position: the force exceeds what the encoder position
-    allows at any facing mu (the cushion is stiff), so the check fires at once."""
+@pytest.mark.parametrize("variant,max_lost", [("conventional", 300), ("brdct", 1500)])
+def test_lost_pulses_under_a_loaded_pack_leave_the_force_band(variant, max_lost):
+    """The encoder under-reads while the force sensor still reads the pack's force at the true
+    position (slipping at mu 0.37): from some number of lost counts on, the force exceeds what the
+    encoder position allows at any facing mu. The conventional lever model gives one force per
+    position (tolerance only: a few tens of counts); the ball ramp lets the torque move the force by
+    +-mu R_c N / K at a position, so the BR-DCT band is wide (hundreds of counts: the encoder speed
+    check below is what detects lost pulses fast there)."""
+    cal, obs, ctrl, pl = _parts(variant)
+    q = _engaged_q(obs)
+    f = obs.maps.actuator_force_model(q, -0.37) / obs.maps.force_lever
+    enc = _count_of(obs, q)
+    first = None
+    for lost in range(0, max_lost + 1, 5):
+        obs.update(enc - lost, f)
+        pl.update(0, obs, ctrl, True, False)
+        if pl.encoder_bad[0]:
+            first = lost
+            break
+    assert first is not None and first > 0, first
+
+
+def _screw(variant, net_N, ticks, lost_counts_per_tick=0.0, start_tick=0):
+    """A free screw (the model's own friction) pushed by ``net_N`` of unbalanced force from rest,
+    the encoder losing ``lost_counts_per_tick`` from ``start_tick`` on; returns the first tick with
+    encoder_bad (or -1) and the plausibility object."""
     cal, obs, ctrl, pl = _parts(variant)
     q = _engaged_q(obs)
     f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
-    obs.update(_count_of(obs, q) - 300, f)
-    pl.update(0, obs, ctrl, True, False)
-    assert pl.encoder_bad[0] and pl.excess_N[0] > 0.0
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = (f + net_N) / pl.kF
+    x = obs.maps.travel_from_q(q)
+    v = 0.0
+    a = (net_N - cal.actuator.coulomb_friction_N) / cal.actuator.equivalent_mass_kg
+    lost = 0.0
+    first = -1
+    for t in range(ticks):
+        v += a * TICK
+        x += v * TICK
+        if t >= start_tick:
+            lost += lost_counts_per_tick
+        obs.update(int(math.floor(x / obs.maps.travel_per_count - lost)), f)
+        pl.update(0, obs, ctrl, True, True)
+        if pl.encoder_bad[0] and first < 0:
+            first = t
+    return first, pl
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_encoder_speed_explained_by_current_and_force_is_plausible(variant):
+    """An actuator accelerating as its motor current and measured force say (400 N unbalance,
+    ~2 m/s^2) keeps the encoder speed residual small: no fault."""
+    first, pl = _screw(variant, 400.0, 60)
+    assert first < 0
+    assert abs(pl.v_residual[0]) < pl.v_residual_max
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_lost_pulses_shift_the_encoder_speed_beyond_any_force(variant):
+    """40 000 lost counts/s (20 per tick) shift the encoder speed by 67 mm/s at once; no force
+    explains it: encoder implausible within the first ticks (the fault monitor then debounces)."""
+    first, pl = _screw(variant, 200.0, 60, lost_counts_per_tick=20.0, start_tick=20)
+    assert 20 <= first <= 22, first
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -80,13 +133,29 @@ def test_check_is_one_sided_wear_and_spring_ageing_read_low(variant):
     assert not pl.encoder_bad[0]
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
-def test_below_the_touch_point_left_to_the_zero_torque_residual(variant):
-    """Below the touch point this check is off (the fault monitor's eq-15 residual covers it)."""
-    cal, obs, ctrl, pl = _parts(variant)
+def test_below_the_touch_point_left_to_the_zero_torque_residual_on_the_brdct():
+    """Below the touch point the BR-DCT's eq-15 zero-torque residual (fault monitor) covers the
+    force; this check is off there."""
+    cal, obs, ctrl, pl = _parts("brdct")
     obs.update(_count_of(obs, 0.5 * obs.maps.q_touch), 1900.0)
     pl.update(0, obs, ctrl, True, False)
-    assert not pl.encoder_bad[0] and pl.excess_N[0] == 0.0
+    assert not pl.encoder_bad[0] and pl.excess_N[0] == 0.0 and pl.v_residual[0] == 0.0
+
+
+def test_below_the_touch_point_the_lever_model_holds_on_the_conventional_pack():
+    """The conventional pack has no eq 15: below the touch point the lever model F_a = F_s is
+    this check's (a drifting force sensor on the open clutch); the spring force itself passes."""
+    cal, obs, ctrl, pl = _parts("conventional")
+    q = 0.5 * obs.maps.q_touch
+    enc = _count_of(obs, q)
+    q_e = obs.maps.q_from_travel(enc * obs.maps.travel_per_count)
+    f_s = obs.maps.actuator_force_model(q_e, 0.0) / obs.maps.force_lever
+    obs.update(enc, f_s)
+    pl.update(0, obs, ctrl, True, False)
+    assert not pl.encoder_bad[0]
+    obs.update(enc, 1900.0)
+    pl.update(0, obs, ctrl, True, False)
+    assert pl.encoder_bad[0]
 
 
 def test_invalid_sensors_clear_both_conditions():
@@ -123,20 +192,19 @@ def test_unbalanced_motor_force_with_a_still_encoder_is_a_seized_actuator(varian
     have moved the 20-count threshold (33 um) within ~8 ms. The encoder stands still: seized,
     detected within 20 ms (the issue's limit) and not before the physics allows (> 2 ms)."""
     first, pl = _hold(variant, 400.0, 60)
-    f = 0.0
     assert first > 0
     t_s = first * TICK
     assert 0.002 < t_s < 0.020, t_s
-    # the expected travel at detection is just above the threshold (no early trip)
     assert abs(pl.s_exp[0]) > pl.seize_travel_m
-    del f
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_balanced_or_friction_sized_force_never_trips(variant):
     """A force balance within static friction plus the margin holds a healthy screw still: no
     seize however long it lasts (a stiff pack held by the force loop)."""
-    first, pl = _hold(variant, 0.9 * (pl_thr := 40.0 + 8.0), 400)
+    cal = load_calibration(default_calibration_path(variant))
+    thr = cal.fault_detection.seize_net_force_N + cal.actuator.coulomb_friction_N
+    first, pl = _hold(variant, 0.9 * thr, 400)
     assert first < 0
     first, _ = _hold(variant, -30.0, 400)
     assert first < 0
@@ -168,6 +236,9 @@ def test_a_speed_against_the_unbalance_is_braked_first():
     f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
     ctrl.mode = int(ActuatorMode.TORQUE)
     ctrl.current_cmd_A = (f + 400.0) / pl.kF
+    for t in range(12):            # moving at -10 mm/s (6 counts per tick), current settled
+        obs.update(enc + 10 + 6 * (12 - t), f)
+        pl.update(0, obs, ctrl, True, True)
     ctrl.velocity = -0.01
     obs.update(enc + 10, f)        # the last encoder step, at speed -10 mm/s
     pl.update(0, obs, ctrl, True, True)
@@ -207,7 +278,7 @@ def test_end_stop_is_not_judged():
 
 # --- fault monitor: debounce, latch, flags ------------------------------------------------
 def _monitor():
-    s = load_strategy()
+    s = load_strategy(DEFAULT_STRATEGY)
     f = fm.FaultMonitor(s, TICK)
     return f
 

@@ -14,18 +14,21 @@ from tools.analysis import fault_campaign as fc
 
 FAST = [(c, "torque") for c in fc.CASES]
 SLOW = [(c, p) for c in fc.CASES for p in ("launch", "inertia")]
+#: the conventional pack: every row, slow (66 lockstep runs)
+CONV = [(c, p) for c in fc.CASES for p in fc.PHASES]
 _cache: dict = {}
 
 
-def _row(case: str, phase: str) -> fc.CampaignRow:
-    if (case, phase) not in _cache:
-        if phase == "torque" and not _cache:
+def _row(case: str, phase: str, variant: str = "brdct") -> fc.CampaignRow:
+    key = (case, phase, variant)
+    if key not in _cache:
+        if phase == "torque" and variant == "brdct" and not any(k[2] == "brdct" and k[1] == "torque" for k in _cache):
             # the default rows in one go on two worker processes (independent, deterministic runs)
             for row in fc.run_campaign(fc.CASES, ("torque",), jobs=2):
-                _cache[(row.fault, row.phase)] = row
+                _cache[(row.fault, row.phase, "brdct")] = row
         else:
-            _cache[(case, phase)] = fc.run_case(case, phase)
-    return _cache[(case, phase)]
+            _cache[key] = fc.run_case(case, phase, variant)
+    return _cache[key]
 
 
 def _check(row: fc.CampaignRow) -> None:
@@ -53,6 +56,21 @@ def test_row_torque_phase(case, phase):
 def test_row_launch_and_inertia(case, phase):
     """The launch and inertia phase rows (slow: 44 lockstep runs)."""
     _check(_row(case, phase))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case,phase", CONV, ids=[f"conventional-{c}-{p}" for c, p in CONV])
+def test_row_conventional(case, phase):
+    """Every row on the conventional pack (its own documented rows where it lacks eq 14/15)."""
+    _check(_row(case, phase, "conventional"))
+
+
+def test_fast_faults_detected_within_the_issue_limits_without_tie_up():
+    """Issue 11 sec 4 in the torque phase (tie-up critical): lost encoder pulses within 10 ms
+    with at most 10 Nm of negative clutch torque, a seized actuator within 20 ms."""
+    enc = _row("encoder_loss", "torque")
+    assert enc.detection_ms <= 10.0 and enc.peak_negative_torque_Nm >= -10.0, enc
+    assert _row("actuator_stall", "torque").detection_ms <= 20.0
 
 
 def test_bus_off_recovers_through_reset_fault_only():

@@ -48,10 +48,15 @@ EXPECTED = {
     "force_drift": ((fm.FAULT_POS_FORCE1, fm.FAULT_POS_FORCE2), SAFE, 100.0),
     "force_noise": ((fm.FAULT_FORCE_NOISY1, fm.FAULT_FORCE_NOISY2), SAFE, 15.0),
     "force_saturate": ((fm.FAULT_FORCE1, fm.FAULT_FORCE2), SAFE, 5.0),
-    "encoder_loss": ((fm.FAULT_POS_FORCE1, fm.FAULT_POS_FORCE2), SAFE, 100.0),
+    # actuator plausibility (firmware_py/actuator_plausibility.py): the encoder speed against the
+    # motor current and force; before it, the eq 15 consistency (24/25) at 26-37 ms
+    "encoder_loss": ((fm.FAULT_ENC_FORCE1, fm.FAULT_ENC_FORCE2), SAFE, 10.0),
     "speed_dropout": (fm.FAULT_SPEED_DROPOUT, SAFE, 5.0),
-    "actuator_stall": ((fm.FAULT_ACT_STALL1, fm.FAULT_ACT_STALL2), SAFE, 60.0),
-    "actuator_slow": ((fm.FAULT_ACT_SLOW1, fm.FAULT_ACT_SLOW2), SAFE, 60.0),
+    # unbalanced motor force with the encoder standing still (before: frozen encoder 20 ms, 26/27)
+    "actuator_stall": ((fm.FAULT_ACT_SEIZED1, fm.FAULT_ACT_SEIZED2), SAFE, 20.0),
+    # a screw at 10 % speed does not accelerate as its current says: the encoder speed check
+    # (31/32) before the position-error check (28/29, 19 ms)
+    "actuator_slow": ((fm.FAULT_ENC_FORCE1, fm.FAULT_ENC_FORCE2), SAFE, 10.0),
     "clutch_wear": (fm.WARN_MU_DEVIATION, WARN, 400.0),
     "spring_ageing": (fm.WARN_SPRING_MODEL, WARN, 400.0),
     "mu_step": (fm.WARN_MU_DEVIATION, WARN, 400.0),
@@ -71,21 +76,34 @@ CASES = tuple(EXPECTED)
 #: rows whose documented outcome differs from their fault's default (docs/faults.md says why);
 #: code 0 = not detectable in that phase
 EXPECTED_PHASE = {
-    # inertia: the H-inf redesign for the identified drive-line damping (c_d = 25) keeps asking
-    # the seized on-coming actuator to move, so the stall check (27) fires at ~131 ms; with the
-    # former controller the shift completed on the seized clutch and the stall went unseen
-    ("actuator_stall", "inertia"): (None, SAFE, 160.0),
     ("speed_dropout", "launch"): (None, SAFE, 40.0),
-    # inertia: the encoder/force consistency check (25) fires at ~33 ms; with the facing mu of
-    # plant_sim/friction.py (mu falls with slip speed) the loop's force oscillation no longer
-    # trips the noise check (23) first, as it did with the former rising mu(slip)
-    ("encoder_loss", "inertia"): (fm.FAULT_POS_FORCE2, SAFE, 40.0),
+    # force drift on the open clutch 1 in the torque phase: the force band at the encoder
+    # position (31) at ~41 ms, before the zero-torque residual (24, 52.5 ms before)
+    ("force_drift", "torque"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
     ("actuator_slow", "inertia"): (0, NONE, math.inf),
     # mu_step at launch: no longer a lock-up timeout. The facing mu rises as the slip falls
     # (plant_sim/friction.py), so the -0.1 step still leaves ~0.30 at lock-up (0.24 with the
     # former rising mu(slip)) and the launch locks in time: warning 45 only, the default row
     ("hot_disk", "launch"): (None, SAFE, 400.0),
 }
+VARIANTS = ("brdct", "conventional")
+#: the conventional pack's rows that differ from the BR-DCT's (it has no eq 14/15: no mu
+#: deviation, zero-torque residual or spring-model warning; docs/faults.md)
+EXPECTED_VARIANT = {"conventional": {
+    # drift on the open clutch, below its touch point: the lever model F_a = F_s (31/32); before
+    # the actuator plausibility only the range end at 1990 N found it (393 ms)
+    ("force_drift", "launch"): (fm.FAULT_ENC_FORCE2, SAFE, 100.0),
+    ("force_drift", "torque"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
+    ("force_drift", "inertia"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
+    # 100 N sigma on the loaded on-coming clutch leaves the narrow lever-model band (32) before
+    # the noise EWMA (23) trips
+    ("force_noise", "torque"): (fm.FAULT_ENC_FORCE2, SAFE, 15.0),
+    ("hot_disk", "launch"): (fm.FAULT_PHASE_TIMEOUT, SAFE, 400.0),
+    ("actuator_slow", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 40.0),
+    **{(c, p): (0, NONE, math.inf) for c in ("clutch_wear", "spring_ageing", "mu_step") for p in PHASES},
+    ("hot_disk", "torque"): (0, NONE, math.inf),
+    ("hot_disk", "inertia"): (0, NONE, math.inf),
+}}
 
 
 @dataclass
@@ -112,18 +130,19 @@ class CampaignRow:
     def as_expected(self) -> bool:
         if self.expected_code == 0:          # documented as not detectable: no reaction either
             return not self.crash and self.reaction == NONE
+        reaction = self.expected_reaction
         return (not self.crash and self.detected and self.code == self.expected_code
-                and self.reaction.startswith(self.expected_reaction)
+                and self.reaction.startswith(reaction)
                 and self.detection_ms <= self.expected_max_ms
                 and (self.expected_reaction != SAFE or self.safe_state))
 
 
-def expected_for(case: str, phase: str) -> tuple[int, str, float, int]:
+def expected_for(case: str, phase: str, variant: str = "brdct") -> tuple[int, str, float, int]:
     """(code, reaction, max detection time [ms], clutch) documented for one row."""
     codes, reaction, t_ms = EXPECTED[case]
     clutch = CLUTCH_OPEN[phase] if case == "force_drift" else CLUTCH[phase]
     code = codes[clutch - 1] if isinstance(codes, tuple) else codes
-    over = EXPECTED_PHASE.get((case, phase))
+    over = EXPECTED_VARIANT.get(variant, {}).get((case, phase)) or EXPECTED_PHASE.get((case, phase))
     if over is not None:
         code = code if over[0] is None else over[0]
         reaction, t_ms = over[1], over[2]
@@ -147,8 +166,10 @@ def _event(case: str, phase: str, clutch: int) -> FaultEvent:
                       value=value)
 
 
-def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0.4) -> CampaignRow:
-    """One campaign row: run the launch + up-shift with ``case`` injected in ``phase``."""
+def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0.4,
+             delay_s: float | None = None, value: float | None = None) -> CampaignRow:
+    """One campaign row: run the launch + up-shift with ``case`` injected in ``phase`` (``delay_s``
+    after the phase trigger, default DELAY_S; ``value``: fault magnitude, default the kind's)."""
     from tools.analysis.experiments import vehicle_jerk
     from tools.run.inprocess import InProcessBench
     import numpy as np
@@ -157,10 +178,17 @@ def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0
         raise ValueError(f"fault case {case!r} unknown; known: {', '.join(CASES)}")
     if phase not in PHASES:
         raise ValueError(f"campaign phase {phase!r} unknown; known: {', '.join(PHASES)}")
-    code_exp, reaction_exp, t_exp, clutch = expected_for(case, phase)
+    if variant not in VARIANTS:
+        raise ValueError(f"campaign variant {variant!r} unknown; known: {', '.join(VARIANTS)}")
+    code_exp, reaction_exp, t_exp, clutch = expected_for(case, phase, variant)
     recover = case == "bus_off"
     b = InProcessBench("upshift-validation", variant=variant)
-    sc = campaign_scenario([_event(case, phase, clutch)], observe_s=observe_s, recover=recover)
+    ev = _event(case, phase, clutch)
+    if delay_s is not None:
+        ev.delay_s = delay_s
+    if value is not None:
+        ev.value = value
+    sc = campaign_scenario([ev], observe_s=observe_s, recover=recover)
     dt = b.plant.bench.tick_s
     sched = sc.fault_schedule
     sched.bus_plant = BusFaultInjector("tx", tick_s=dt, seed=7).attach(b.plant_node)
@@ -268,7 +296,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="brdct faults", description=__doc__.split("\n\n")[0])
     ap.add_argument("--fault", action="append", choices=CASES, help="fault case (repeatable; default all)")
     ap.add_argument("--phase", action="append", choices=PHASES, help="phase (repeatable; default all)")
-    ap.add_argument("--variant", default="brdct", choices=("brdct",))
+    ap.add_argument("--variant", default="brdct", choices=VARIANTS)
     ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = ap.parse_args(argv)
