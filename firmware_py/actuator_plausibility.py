@@ -101,7 +101,7 @@ class ActuatorPlausibility:
         enc = obs.encoder_count
         v_enc = (enc - self.enc_prev[k]) * self.travel_per_count / self.dt
         self.enc_prev[k] = enc
-        judged = commanding and ctrl.mode != _OPEN and enc > _ENDSTOP_COUNTS and self.have_prev[k]
+        judged = commanding and ctrl.mode != _OPEN and self.have_prev[k]
         self.have_prev[k] = True
         if judged and not self.judged[k]:
             self.v_model[k] = v_enc            # (re)start the model speed at the encoder's
@@ -121,7 +121,7 @@ class ActuatorPlausibility:
             self.net_force_N[k] = 0.0
             self.v_residual[k] = 0.0
         bad = self._encoder_force(k, obs)
-        if judged:
+        if judged and enc > _ENDSTOP_COUNTS:
             bad = self._encoder_speed(k, v_enc) or bad
         self.encoder_bad[k] = bad
         self._seize(k, obs, ctrl, judged)
@@ -180,7 +180,8 @@ class ActuatorPlausibility:
         f = obs.F_measured
         net = self.net_force_N[k]
         d = enc - self.enc_ref[k]
-        if d > self.frozen_counts or d < -self.frozen_counts:
+        if d > self.frozen_counts or d < -self.frozen_counts or (enc <= _ENDSTOP_COUNTS and net <= 0.0):
+            # (on the retracted end stop only a force pushing off the stop must move the screw)
             # a speed against the unbalance is still to be braked (the actuator turns, and stands
             # still at the turn); a speed along it is taken as 0, which under-predicts the travel
             v = ctrl.velocity

@@ -167,9 +167,11 @@ def _event(case: str, phase: str, clutch: int) -> FaultEvent:
 
 
 def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0.4,
-             delay_s: float | None = None, value: float | None = None) -> CampaignRow:
+             delay_s: float | None = None, value: float | None = None,
+             mu_model_error: float = 0.0) -> CampaignRow:
     """One campaign row: run the launch + up-shift with ``case`` injected in ``phase`` (``delay_s``
-    after the phase trigger, default DELAY_S; ``value``: fault magnitude, default the kind's)."""
+    after the phase trigger, default DELAY_S; ``value``: fault magnitude, default the kind's;
+    ``mu_model_error``: BENCH_SCENARIO_CTRL.MuModelError of the run, relative)."""
     from tools.analysis.experiments import vehicle_jerk
     from tools.run.inprocess import InProcessBench
     import numpy as np
@@ -189,6 +191,7 @@ def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0
     if value is not None:
         ev.value = value
     sc = campaign_scenario([ev], observe_s=observe_s, recover=recover)
+    sc.mu_model_error = mu_model_error
     dt = b.plant.bench.tick_s
     sched = sc.fault_schedule
     sched.bus_plant = BusFaultInjector("tx", tick_s=dt, seed=7).attach(b.plant_node)
