@@ -99,12 +99,10 @@ class ActuatorPlausibility:
             self.have_prev[k] = False          # no encoder speed across a gap
             return
         enc = obs.encoder_count
-        v_enc = (enc - self.enc_prev[k]) * self.travel_per_count / self.dt
+        v_enc = (enc - self.enc_prev[k]) * self.travel_per_count / self.dt if self.have_prev[k] else 0.0
         self.enc_prev[k] = enc
         judged = commanding and ctrl.mode != _OPEN and self.have_prev[k]
         self.have_prev[k] = True
-        if judged and not self.judged[k]:
-            self.v_model[k] = v_enc            # (re)start the model speed at the encoder's
         self.judged[k] = judged
         if judged:
             i = ctrl.current_cmd_A
@@ -119,10 +117,13 @@ class ActuatorPlausibility:
             # open-loop retract (or nothing sent): the current is not known
             self.i_est[k] = 0.0
             self.net_force_N[k] = 0.0
-            self.v_residual[k] = 0.0
         bad = self._encoder_force(k, obs)
         if judged and enc > _ENDSTOP_COUNTS:
             bad = self._encoder_speed(k, v_enc) or bad
+        else:
+            # on the end stop (or current unknown) the model restarts from the encoder
+            self.v_model[k] = v_enc
+            self.v_residual[k] = 0.0
         self.encoder_bad[k] = bad
         self._seize(k, obs, ctrl, judged)
 
