@@ -354,3 +354,22 @@ def test_fault_detection_section_is_required_and_closed():
     d["fault_detection"]["typo_key"] = 1.0
     with pytest.raises(CalibrationError, match="typo_key"):
         calibration_from_dict(d, "cal.toml")
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_model_speed_is_capped_where_the_driver_voltage_limit_is_unknown(sign):
+    """A full-current push for 60 ms would take the free screw model far beyond the approach
+    speed; the firmware does not know the driver's voltage limit, so the model stops at 1.2 x
+    the approach speed, and an encoder running at that cap shows no residual."""
+    cal, obs, ctrl, pl = _parts("brdct")
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = sign * cal.actuator.current_limit_A
+    cap = pl.v_cap
+    step = sign * cap * TICK / pl.travel_per_count
+    x = 4000.0
+    for _ in range(120):
+        x += step
+        obs.update(int(round(x)), 0.0)
+        pl.update(0, obs, ctrl, True, True)
+    assert abs(pl.v_model[0]) <= cap * (1.0 + 1e-9)
+    assert abs(pl.v_residual[0]) < pl.v_residual_max
