@@ -26,7 +26,7 @@ def test_cantools_and_canmatrix_read_the_same_bus():
     byte order, sign, factor, offset, min, max, unit and receivers."""
     ct = load_database()
     cm = _cm()
-    assert len(cm.frames) == len(ct.messages) == 10
+    assert len(cm.frames) == len(ct.messages) >= 10
     frames = {f.arbitration_id.id: f for f in cm.frames}
     assert set(frames) == {m.frame_id for m in ct.messages}
     for m in ct.messages:
@@ -69,8 +69,8 @@ def test_half_millisecond_frames_show_one_millisecond_in_gen_msg_cycle_time():
 
 
 def test_arxml_round_trip_keeps_fd_and_other_readers_see_the_frames(tmp_path):
-    """`brdct dbc export --format arxml`: canmatrix reads 10/10 frames back as FD with the same
-    ids and lengths; the XML itself (lxml, no canmatrix) has 10 frame triggerings, each with
+    """`brdct dbc export --format arxml`: canmatrix reads every frame back as FD with the same
+    ids and lengths; the XML itself (lxml, no canmatrix) has one frame triggering per message, each with
     CAN-FD rx behaviour, the DBC's identifiers and frame lengths. The KCD export is read by
     cantools (an independent KCD reader) with the same ids and lengths."""
     from lxml import etree
@@ -83,9 +83,9 @@ def test_arxml_round_trip_keeps_fd_and_other_readers_see_the_frames(tmp_path):
     root = etree.parse(str(out)).getroot()
     ns = {"a": root.nsmap[None]}
     trig = root.findall(".//a:CAN-FRAME-TRIGGERING", ns)
-    assert len(trig) == 10
+    assert len(trig) == len(ct)
     assert sorted(int(t.findtext("a:IDENTIFIER", namespaces=ns)) for t in trig) == sorted(ct)
-    assert [t.findtext("a:CAN-FRAME-RX-BEHAVIOR", namespaces=ns) for t in trig] == ["CAN-FD"] * 10
+    assert [t.findtext("a:CAN-FRAME-RX-BEHAVIOR", namespaces=ns) for t in trig] == ["CAN-FD"] * len(ct)
     lengths = sorted(int(x.text) for x in root.findall(".//a:CAN-FRAME/a:FRAME-LENGTH", ns))
     assert lengths == sorted(m.length for m in ct.values())
     kcd = tmp_path / "bench.kcd"

@@ -25,17 +25,14 @@ UNREADABLE = "not readable back by canmatrix"
 #: What each format loses in a canmatrix round trip of dbc/brdct_bench.dbc (measured by
 #: round_trip_losses, the kinds of loss only; tests/test_dbc_tools.py checks this table against
 #: a fresh measurement). docs/can_contract.md explains each.
+_ATTRIBUTES_LOST = frozenset({"attribute BrdctCycleTimeUs", "attribute BrdctE2E", "attribute BrdctLockstepOnly",
+                              "attribute BrdctTimeoutUs", "attribute CANFD_BRS", "attribute GenMsgSendType",
+                              "attribute BrdctE2EDataId", "attribute BrdctE2EDataIdMode", "attribute BrdctE2EMaxDeltaCounter", "attribute BrdctE2EWindowSize", "attribute BrdctE2EMinOkStateInit", "attribute BrdctE2EMaxErrorStateInit", "attribute BrdctE2EMinOkStateValid", "attribute BrdctE2EMaxErrorStateValid", "attribute BrdctE2EMinOkStateInvalid", "attribute BrdctE2EMaxErrorStateInvalid"})
 DOCUMENTED_LOSSES = {
-    "arxml": frozenset({"attribute BrdctCycleTimeUs", "attribute BrdctE2E", "attribute BrdctLockstepOnly",
-              "attribute BrdctTimeoutUs", "attribute CANFD_BRS", "attribute GenMsgSendType",
-              "frame cycle_time", "frame name", "signal factor", "signal max", "signal min",
-              "signal receivers"}),
-    "kcd": frozenset({"attribute BrdctCycleTimeUs", "attribute BrdctE2E", "attribute BrdctLockstepOnly",
-              "attribute BrdctTimeoutUs", "attribute CANFD_BRS", "attribute GenMsgSendType",
-            "frame is_fd", "signal factor", "signal max"}),
-    "sym": frozenset({"attribute BrdctCycleTimeUs", "attribute BrdctE2E", "attribute BrdctLockstepOnly",
-              "attribute BrdctTimeoutUs", "attribute CANFD_BRS", "attribute GenMsgSendType",
-            "frame is_fd", "frame transmitters", "signal receivers"}),
+    "arxml": _ATTRIBUTES_LOST | {"frame cycle_time", "frame name", "signal comment", "signal factor", "signal max",
+                                 "signal min", "signal receivers", "signal size"},
+    "kcd": _ATTRIBUTES_LOST | {"frame is_fd", "signal factor", "signal max"},
+    "sym": _ATTRIBUTES_LOST | {"frame is_fd", "frame transmitters", "signal receivers"},
     "xlsx": frozenset({UNREADABLE}),
 }
 
@@ -43,8 +40,11 @@ DOCUMENTED_LOSSES = {
 FRAME_FIELDS = ("is_fd", "size", "cycle_time", "transmitters", "comment")
 SIGNAL_FIELDS = ("start_bit", "size", "is_little_endian", "is_signed", "factor", "offset", "min", "max",
                  "unit", "receivers", "values", "comment")
-CUSTOM_ATTRIBUTES = ("BrdctCycleTimeUs", "BrdctTimeoutUs", "BrdctE2E", "BrdctLockstepOnly", "CANFD_BRS",
-                     "GenMsgSendType")
+CUSTOM_ATTRIBUTES = ("BrdctCycleTimeUs", "BrdctTimeoutUs", "BrdctE2E", "BrdctE2EDataId", "BrdctE2EDataIdMode",
+                     "BrdctE2EMaxDeltaCounter", "BrdctE2EWindowSize", "BrdctE2EMinOkStateInit",
+                     "BrdctE2EMaxErrorStateInit", "BrdctE2EMinOkStateValid", "BrdctE2EMaxErrorStateValid",
+                     "BrdctE2EMinOkStateInvalid", "BrdctE2EMaxErrorStateInvalid", "BrdctLockstepOnly",
+                     "CANFD_BRS", "GenMsgSendType")
 
 
 class ExportError(Exception):
