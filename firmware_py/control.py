@@ -179,7 +179,13 @@ class Control:
         a_ps = self._tb.a_ps
         closed = st.closed_loop
         self._guard_update(st, a_ps, closed)
-        self._adapt_update(st, a_ps, closed)
+        # no mu adaptation in LAUNCH: there the power source's torque is the driver's engine
+        # (pedal lag, idle governor), not this firmware's PS command, so the torque balance of
+        # eq 17 would teach the conventional pack a wrong mu, and a factor that moves while the
+        # launch PI closes the slip puts its integral out of step: lock-up jerk 3.4 -> 21.9 m/s^3
+        # measured on the drive-away launch. The shift slip phases, where the PS torque is ours,
+        # are where it learns.
+        self._adapt_update(st, a_ps, closed and st.pout.phase != _PH_LAUNCH)
         g = self.guard
         st.guard_flags = g.flags
         st.guard_on_Nm = g.on_add_Nm
