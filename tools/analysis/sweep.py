@@ -156,8 +156,10 @@ def run_task(task: dict) -> dict:
     from tools.run.inprocess import InProcessBench
 
     row = dict(task)
-    # the firmware injects its mu model error in the tie-up experiment only (EXP_TIEUP, sec 3.4)
-    row["mu_model_error_applied"] = task["scenario"] == "tieup"
+    # the firmware applies MuModelError in every scenario (docs/experiments.md): in the tie-up
+    # experiment to the on-coming clutch's model only (sec 3.4, paper protocol), elsewhere to
+    # every mu-based model of both clutches (with the robust controller, docs/control.md)
+    row["mu_model_error_applied"] = True
     t0 = time.perf_counter()
     row.update(success=False, reason="", sim_time_s=None)
     row.update({k: None for k, _ in METRICS})
@@ -469,7 +471,7 @@ def plot_sensitivity(rows: list[dict], scenarios, variants, path: Path) -> None:
                 ax.axhline(COMFORT_JERK_M_PER_S3, color="k", ls="--", lw=1)
             ax.set_xlabel("firmware mu model error [-]")
             ax.set_ylabel(label, fontsize=8)
-            ax.set_title(sc if sc == "tieup" else f"{sc} (firmware does not apply the mu model error)",
+            ax.set_title(sc if sc == "tieup" else f"{sc} (robust controller; error in every mu-based model)",
                          fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7)
