@@ -38,6 +38,7 @@ import array
 import io
 import math
 import os
+import struct
 import time
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Iterator, Optional, Sequence
@@ -58,6 +59,9 @@ __all__ = [
 ]
 
 CAN_FORMATS = ("blf", "asc", "log", "mf4")
+#: where the python-can writers run: "inline" (in write_pending, in the caller's process) or
+#: "process" (a writer process fed over a pipe: brdct_common.recording_process)
+WRITER_MODES = ("inline", "process")
 
 
 def mf4_available() -> bool:
@@ -176,6 +180,151 @@ def _dated_asc_writer(path: str):
     return DatedASCWriter(path)
 
 
+#: one frame on the pipe to the writer process: timestamp [s, offset added], arbitration id,
+#: flags (FLAG_*), dlc, data length, then 64 data bytes (fixed size: no framing needed)
+WIRE = struct.Struct("<dIBBB64s")
+FLAG_EXTENDED, FLAG_REMOTE, FLAG_ERROR, FLAG_FD, FLAG_RX, FLAG_BRS, FLAG_ESI = (1 << k for k in range(7))
+
+
+class _WriterProcess:
+    """The parent's end of the writer process (``python -m brdct_common.recording_process``).
+
+    Why a process and not a thread: the writers are mostly Python code holding the GIL (BLF
+    packs every object in Python, MF4 is numpy plus asammdf), and a thread holding the GIL delays
+    the real-time loop's wake-up by up to the interpreter's switch interval (5 ms). A process has
+    its own interpreter, is reset to SCHED_OTHER on all CPUs, so it only uses time the
+    real-time loops leave, and it finishes the files even when this process is SIGKILLed (it
+    reads until the end of the pipe). The pipe is non-blocking: what it cannot take now waits
+    in ``backlog`` (never lost); past ``max_backlog`` bytes the write blocks (``blocked``
+    counts it: the writer cannot keep up with the frame rate).
+    """
+
+    def __init__(self, paths: dict, writer_kwargs: dict, batch_frames: int, channel: str,
+                 start_timeout_s: float = 120.0, max_backlog: int = 64 << 20) -> None:
+        import json
+        import select
+        import subprocess
+        import sys
+        config = {"paths": paths, "writer_kwargs": writer_kwargs, "batch_frames": batch_frames,
+                  "channel": channel}
+        self.time_offset_s = 0.0
+        self.proc = subprocess.Popen([sys.executable, "-m", "brdct_common.recording_process", json.dumps(config)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+        self.fd = self.proc.stdin.fileno()
+        self.max_backlog = max_backlog
+        self.backlog = bytearray()
+        self.blocked = 0
+        self.bytes_sent = 0
+        # the writers are opened in the child: wait for its "ready" (or its one-line error)
+        out = self.proc.stdout.fileno()
+        line = b""
+        deadline = time.monotonic() + start_timeout_s
+        while not line.endswith(b"\n"):
+            remaining = deadline - time.monotonic()
+            ready = select.select([out], [], [], max(0.0, remaining))[0] if remaining > 0 else []
+            if not ready:
+                self._abort()
+                raise RuntimeError(f"CanRecorder: the writer process did not open its files within {start_timeout_s:.0f} s")
+            chunk = os.read(out, 4096)
+            if not chunk:
+                break
+            line += chunk
+        text = line.decode(errors="replace").strip()
+        if text != "ready":
+            self._abort()
+            raise ValueError(text or f"CanRecorder: the writer process exited {self.proc.returncode}")
+        self.proc.stdout.close()
+        os.set_blocking(self.fd, False)
+        try:
+            import fcntl
+            fcntl.fcntl(self.fd, 1031, 1 << 20)     # F_SETPIPE_SZ: 1 MiB, ~13,000 frames in the pipe
+        except OSError:
+            pass
+        self._buf = bytearray(WIRE.size * batch_frames)
+
+    def _abort(self) -> None:
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout=30)
+        except Exception:  # noqa: BLE001 - start-up failed already; do not leave it running
+            self.proc.kill()
+            self.proc.wait()
+
+    def send(self, pool: list, n: int) -> None:
+        """Pack ``pool[:n]`` and write it to the pipe (idle work: ~1 us per frame here)."""
+        buf = self._buf
+        pack = WIRE.pack_into
+        size = WIRE.size
+        offset = self.time_offset_s
+        for i in range(n):
+            m = pool[i]
+            flags = (m.is_extended_id and FLAG_EXTENDED) | (m.is_remote_frame and FLAG_REMOTE) \
+                | (m.is_error_frame and FLAG_ERROR) | (m.is_fd and FLAG_FD) | (m.is_rx and FLAG_RX) \
+                | (m.bitrate_switch and FLAG_BRS) | (m.error_state_indicator and FLAG_ESI)
+            data = m.data
+            pack(buf, i * size, m.timestamp + offset, m.arbitration_id, flags, m.dlc, len(data), bytes(data))
+        view = memoryview(buf)[:n * size]
+        if self.backlog:
+            self.backlog += view
+            self._write_backlog()
+            return
+        try:
+            k = os.write(self.fd, view)
+        except BlockingIOError:
+            k = 0
+        self.bytes_sent += k
+        if k < len(view):
+            self.backlog += view[k:]
+            if len(self.backlog) > self.max_backlog:
+                self.blocked += 1
+                self.drain()
+
+    def _write_backlog(self) -> None:
+        try:
+            k = os.write(self.fd, self.backlog)
+        except BlockingIOError:
+            return
+        self.bytes_sent += k
+        del self.backlog[:k]
+        if len(self.backlog) > self.max_backlog:
+            self.blocked += 1
+            self.drain()
+
+    def drain(self) -> None:
+        """Block until the backlog is in the pipe."""
+        import select
+        while self.backlog:
+            select.select([], [self.fd], [], 1.0)
+            try:
+                k = os.write(self.fd, self.backlog)
+            except BlockingIOError:
+                continue
+            self.bytes_sent += k
+            del self.backlog[:k]
+
+    def close(self, timeout_s: float = 300.0) -> None:
+        """Send the rest, end the pipe and wait for the writer process to finish the files."""
+        import subprocess
+        try:
+            self.drain()
+        finally:
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
+            try:
+                rc = self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+                raise RuntimeError(f"CanRecorder: the writer process did not finish within {timeout_s:.0f} s") from None
+        if rc != 0:
+            raise RuntimeError(f"CanRecorder: the writer process exited {rc} (its error is on stderr)")
+
+
 class CanRecorder:
     """Write every frame to one file per format in ``out_dir`` (``<basename>.<fmt>``).
 
@@ -205,8 +354,13 @@ class CanRecorder:
         batch_frames: int = 256,
         channel: Optional[str] = None,
         time_offset_s: Optional[float] = 0.0,
+        writer: str = "inline",
     ) -> None:
         formats = tuple(formats)
+        if writer not in WRITER_MODES:
+            raise ValueError(f"CanRecorder: writer must be one of {', '.join(WRITER_MODES)}, got {writer!r}")
+        if writer == "process" and channel is None:
+            raise ValueError("CanRecorder: writer='process' needs the bus's channel name (channel=)")
         if not formats:
             raise ValueError("CanRecorder: formats must name at least one of " + ", ".join(CAN_FORMATS))
         for fmt in formats:
@@ -232,6 +386,17 @@ class CanRecorder:
             raise ValueError(f"CanRecorder: batch_frames must be >= 1, got {batch_frames!r}")
         self._pool = [can.Message(data=bytearray(64)) for _ in range(self.batch_frames)]
         self._pending = 0
+        self.writer = writer
+        self._process: Optional[_WriterProcess] = None
+        if writer == "process":
+            # the python-can writers run in a child process (brdct_common.recording_process);
+            # this side only copies frames (record) and packs them into the pipe (write_pending)
+            self._process = _WriterProcess(self.paths, kwargs, self.batch_frames, channel)
+            if time_offset_s is None:      # the files are open now (the child said so)
+                self.time_offset_s = time.time()
+            self._process.time_offset_s = self.time_offset_s
+            self._writer_channels = []
+            return
         try:
             for fmt in formats:
                 if fmt == "mf4":
@@ -258,6 +423,14 @@ class CanRecorder:
     @property
     def closed(self) -> bool:
         return self._closed
+
+    def stats(self) -> dict:
+        """Where the writers ran and, for the writer process, how often the loop had to wait for
+        it (``blocked``: backlog past its limit) and the bytes still waiting for the pipe."""
+        p = self._process
+        return {"writer": self.writer, "frames": self.frames,
+                "blocked": p.blocked if p is not None else 0,
+                "backlog_bytes": len(p.backlog) if p is not None else 0}
 
     def on_message(self, msg: can.Message) -> None:
         """Record one frame in every format, with the frame's own ``is_rx``.
@@ -307,6 +480,10 @@ class CanRecorder:
         n = self._pending
         if n == 0 or self._closed:
             return 0
+        if self._process is not None:
+            self._process.send(self._pool, n)
+            self._pending = 0
+            return n
         pool = self._pool
         writers = self._writers
         offset = self.time_offset_s
@@ -331,6 +508,9 @@ class CanRecorder:
         if self._closed:
             return
         self.write_pending()
+        if self._process is not None:
+            self._process.drain()       # into the pipe; the writer process writes the files
+            return
         for writer in self._writers:
             if isinstance(writer, can.BLFWriter):
                 # BLFWriter has no public "write the pending container" call; _flush() is what
@@ -348,6 +528,11 @@ class CanRecorder:
         except Exception as exc:  # still finish the files
             first_error = exc
         self._closed = True
+        if self._process is not None:
+            try:
+                self._process.close()   # end of the pipe: the writer process finishes the files
+            except Exception as exc:
+                first_error = first_error or exc
         for writer in self._writers:
             try:
                 writer.stop()

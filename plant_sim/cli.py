@@ -50,7 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default=None, help="output directory for recordings and summary")
     ap.add_argument("--record", default=None,
                     help="CAN log formats (blf, asc, log, mf4), comma separated; default blf,log "
-                         "and mf4 when asammdf is installed (the mdf extra)")
+                         "(mf4 costs 20-60 us of CPU per frame: brdct convert RUN --to mf4 afterwards)")
+    ap.add_argument("--record-writer", default="process", choices=("process", "inline"),
+                    help="where the CAN log writers run: 'process' (default: a writer process fed "
+                         "over a pipe, off the plant's loop) or 'inline' (in the loop's idle work)")
     ap.add_argument("--max-seconds", type=float, default=None, help="stop after this simulated time")
     ap.add_argument("--peer-timeout", type=float, default=10.0,
                     help="lockstep: seconds without the firmware's answer before giving up (flushes logs)")
@@ -64,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from brdct_common.can_node import CanNode
-    from brdct_common.recording import CanRecorder, RecordingBus, mf4_available
+    from brdct_common.recording import CanRecorder, RecordingBus
     from .process import PlantConfig, PlantProcess
 
     try:
@@ -130,14 +133,15 @@ def main(argv=None) -> int:
     # The CAN log is opened last, just before the loop: its time origin is then the wall-clock
     # time of simulated time 0, and a signal during start-up finds no half-made recording.
     recorder = None
-    record = args.record if args.record is not None else ("blf,log,mf4" if mf4_available() else "blf,log")
+    record = args.record if args.record is not None else "blf,log"
     if out is not None and record:
         formats = tuple(f.strip() for f in record.split(",") if f.strip())
         try:
             # one channel name for the bus; timestamps = wall-clock Unix time of sim time 0 + sim time
             recorder = CanRecorder(out, basename="can", formats=formats, time_offset_s=None,
-                                   channel=str(getattr(bus, "channel", None) or args.channel or args.bus))
-        except (ValueError, OSError) as exc:
+                                   channel=str(getattr(bus, "channel", None) or args.channel or args.bus),
+                                   writer=args.record_writer)
+        except (ValueError, OSError, RuntimeError) as exc:
             print(f"brdct plant: --record {record}: {exc}", file=sys.stderr)
             node.close()
             return 2

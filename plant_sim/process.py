@@ -357,6 +357,8 @@ class PlantProcess:
             "error": error,
             # CAN log timestamps are this Unix time + simulated time (brdct_common.recording)
             "can_log_time_origin_unix_s": getattr(getattr(node.bus, "recorder", None), "time_offset_s", None),
+            "can_recorder": (node.bus.recorder.stats() if hasattr(getattr(node.bus, "recorder", None), "stats")
+                             else None),
             "plant_rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,
                          "out_of_order": rx.out_of_order, "crc_error": rx.crc_error,
                          "bad_length": rx.bad_length, "out_of_range": rx.out_of_range,

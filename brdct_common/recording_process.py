@@ -1,0 +1,93 @@
+"""The CAN recorder's writer process: ``python -m brdct_common.recording_process CONFIG_JSON``.
+
+Started by ``CanRecorder(writer="process")`` (brdct_common.recording). It opens the files with
+an inline :class:`~brdct_common.recording.CanRecorder` (the same python-can writers, so the
+files are byte for byte those of an inline recorder fed the same frames), says ``ready`` on
+stdout (or one error line and exit status 2), then reads fixed-size frame records
+(``recording.WIRE``) from stdin until the pipe ends, and finishes the files.
+
+It ignores SIGINT and SIGTERM: a Ctrl-C or a signal to the whole process group reaches the
+parent, whose exit path closes the pipe; and when the parent dies without closing it
+(SIGKILL), the end of the pipe still lets this process complete BLF and MF4. It first drops
+the real-time scheduling and CPU pinning it inherited from the parent (SCHED_OTHER, all CPUs),
+so it only uses CPU time the real-time loops leave.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+
+def _leave_realtime() -> None:
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+    except (AttributeError, OSError, ValueError):
+        pass
+
+
+def main(argv: list) -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _leave_realtime()
+    import json
+
+    import can
+
+    from brdct_common.recording import (FLAG_BRS, FLAG_ERROR, FLAG_ESI, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE,
+                                        FLAG_RX, WIRE, CanRecorder)
+    config = json.loads(argv[0])
+    paths = config["paths"]
+    fmts = tuple(paths)
+    out_dir = os.path.dirname(next(iter(paths.values())))
+    basename = os.path.basename(next(iter(paths.values()))).rsplit(".", 1)[0]
+    try:
+        rec = CanRecorder(out_dir, basename=basename, formats=fmts, writer_kwargs=config["writer_kwargs"],
+                          batch_frames=config["batch_frames"], channel=config["channel"], time_offset_s=0.0)
+    except (ValueError, OSError) as exc:
+        sys.stdout.write(f"{exc}\n")
+        sys.stdout.flush()
+        return 2
+    sys.stdout.write("ready\n")
+    sys.stdout.flush()
+    size = WIRE.size
+    unpack = WIRE.unpack_from
+    msg = can.Message(data=bytearray(64))
+    stdin = sys.stdin.buffer.raw if hasattr(sys.stdin.buffer, "raw") else sys.stdin.buffer
+    fd = stdin.fileno()
+    rest = b""
+    try:
+        while True:
+            chunk = os.read(fd, 1 << 20)
+            if not chunk:
+                break
+            data = rest + chunk if rest else chunk
+            whole = len(data) - len(data) % size
+            for off in range(0, whole, size):
+                ts, fid, flags, dlc, length, payload = unpack(data, off)
+                msg.arbitration_id = fid
+                msg.is_extended_id = bool(flags & FLAG_EXTENDED)
+                msg.is_remote_frame = bool(flags & FLAG_REMOTE)
+                msg.is_error_frame = bool(flags & FLAG_ERROR)
+                msg.is_fd = bool(flags & FLAG_FD)
+                msg.bitrate_switch = bool(flags & FLAG_BRS)
+                msg.error_state_indicator = bool(flags & FLAG_ESI)
+                msg.dlc = dlc
+                msg.data[:] = payload[:length]
+                rec.record(msg, bool(flags & FLAG_RX), ts)
+            rec.write_pending()
+            rest = data[whole:]
+    finally:
+        rec.close()
+    if rest:
+        print(f"brdct recording writer: {len(rest)} bytes of a truncated frame at the end of the pipe ignored",
+              file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
