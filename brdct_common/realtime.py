@@ -13,6 +13,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import time
 from dataclasses import dataclass, field
 from typing import Iterable, Optional
 
@@ -215,7 +216,49 @@ class StallLog:
                 "stalls": [[a, b] for a, b in self.stalls()]}
 
 
-def attribute_fault_resets(resets_s, stalls_by_process: dict, window_s: float = 0.5) -> list:
+class GapLog:
+    """Receive gaps of one node: an accepted frame of a message arriving more than the message's
+    timeout after the previous accepted one (brdct_common.rx_monitor calls :meth:`note`).
+
+    Why: an input timeout is a silence on the receiving side; it can come from the sender's
+    stall, the receiver's, or both together (each below the stall threshold, e.g. 0.8 + 0.8 ms
+    late against a 1.5 ms timeout), so the gap itself, measured where the timeout is decided,
+    is what a timeout fault is attributed to (:func:`attribute_fault_resets`). Per gap: the
+    message (its index in ``RxMonitor.states``), the gap's length in the receiver's loop time
+    and the host monotonic time its closing frame was processed (``clock``, default
+    ``time.perf_counter``, the same CLOCK_MONOTONIC as :class:`StallLog`), so
+    ``end - length`` is the host time of the last frame before it. Preallocated arrays, no
+    allocation per call; past ``capacity`` gaps only ``count`` grows.
+    """
+
+    def __init__(self, capacity: int = 4096, clock=time.perf_counter) -> None:
+        if capacity < 1:
+            raise ValueError(f"GapLog: capacity must be >= 1, got {capacity!r}")
+        self.capacity = int(capacity)
+        self.clock = clock
+        self.message = [0] * self.capacity        # RxMonitor.states index
+        self.end_s = [0.0] * self.capacity        # host monotonic time the gap ended
+        self.length_s = [0.0] * self.capacity     # gap length [s], receiver's loop time
+        self.count = 0
+
+    def note(self, message: int, length_s: float) -> None:
+        """One gap of ``length_s`` of message ``message`` ended now (rare: calls the clock)."""
+        n = self.count
+        if n < self.capacity:
+            self.message[n] = message
+            self.end_s[n] = self.clock()
+            self.length_s[n] = length_s
+        self.count = n + 1
+
+    def gaps(self, names, senders) -> list:
+        """[(start s, length s, message name, sender)] of the recorded gaps (exit only)."""
+        n = min(self.count, self.capacity)
+        return [(self.end_s[i] - self.length_s[i], self.length_s[i], names[self.message[i]],
+                 senders[self.message[i]]) for i in range(n)]
+
+
+def attribute_fault_resets(resets_s, stalls_by_process: dict, window_s: float = 0.5, codes=None,
+                           gaps=None, timeout_codes=(1,)) -> list:
     """Map each fault reset to the measured stall that caused it (exit/analysis only).
 
     ``resets_s``: monotonic times [s] at which the firmware entered FAULT_SAFE (the fault the
@@ -227,15 +270,42 @@ def attribute_fault_resets(resets_s, stalls_by_process: dict, window_s: float = 
     longer one was survived, or the reset would have come sooner). None when no stall
     precedes it: that reset has a cause other than a real-time stall.
 
-    Returns one dict per reset: ``{"t_s", "stall": None | {"process", "start_s", "length_s",
-    "lead_s"}}`` with ``lead_s`` the time from the stall's start to the reset.
+    Input timeouts: with ``codes`` (each reset's fault code) and ``gaps`` (the firmware's
+    receive gaps, ``[(start s, length s, message, sender)]`` from :class:`GapLog`), a reset
+    whose code is in ``timeout_codes`` (FAULT_INPUT_TIMEOUT = 1) is attributed to the latest gap
+    that ended in ``[t - window_s, t]``: the silence that timed out, and the sender whose
+    frames were missing. ``gap`` then also lists the stalls of any process overlapping it
+    (``overlapping``, [(process, start, length)]: both loops' jitter together when neither
+    alone is a stall), and ``stall`` is the longest of those (None if there is none).
+
+    Returns one dict per reset: ``{"t_s", "cause": "gap" | "stall" | None, "gap": None |
+    {"message", "sender", "start_s", "length_s", "lead_s", "overlapping"}, "stall": None |
+    {"process", "start_s", "length_s", "lead_s"}}`` with ``lead_s`` the time from the gap's or
+    stall's start to the reset.
     """
     out = []
-    for t in resets_s:
+    codes = list(codes) if codes is not None else [None] * len(resets_s)
+    for t, code in zip(resets_s, codes):
+        gap = None
+        if gaps and code in timeout_codes:
+            for start, length, message, sender in gaps:
+                end = start + length
+                if t - window_s <= end <= t and (gap is None or end > gap["start_s"] + gap["length_s"]):
+                    gap = {"message": message, "sender": sender, "start_s": start, "length_s": length,
+                           "lead_s": t - start}
         best = None
-        for proc, stalls in stalls_by_process.items():
-            for start, length in stalls:
-                if t - window_s <= start <= t and (best is None or start > best["start_s"]):
+        if gap is not None:
+            g0, g1 = gap["start_s"], gap["start_s"] + gap["length_s"]
+            gap["overlapping"] = [(proc, start, length) for proc, stalls in stalls_by_process.items()
+                                  for start, length in stalls if start < g1 and start + length > g0]
+            for proc, start, length in gap["overlapping"]:
+                if best is None or length > best["length_s"]:
                     best = {"process": proc, "start_s": start, "length_s": length, "lead_s": t - start}
-        out.append({"t_s": t, "stall": best})
+        else:
+            for proc, stalls in stalls_by_process.items():
+                for start, length in stalls:
+                    if t - window_s <= start <= t and (best is None or start > best["start_s"]):
+                        best = {"process": proc, "start_s": start, "length_s": length, "lead_s": t - start}
+        cause = "gap" if gap is not None else ("stall" if best is not None else None)
+        out.append({"t_s": t, "cause": cause, "gap": gap, "stall": best})
     return out

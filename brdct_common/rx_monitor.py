@@ -44,6 +44,12 @@ checks length and CRC before anything is published; commit happens only on accep
 Non-E2E (lockstep) frames skip counter/CRC/state machine; their timeout of 0 means "not
 supervised" (never stale).
 
+Receive gaps: an accepted frame that arrives more than its message's timeout after the previous
+accepted one (a supervised message, timeout > 0, not its first frame) is logged in
+``RxMonitor.gaps`` (:class:`brdct_common.realtime.GapLog`: message, length, host time), for
+the attribution of input-timeout faults to the silence that caused them; :meth:`RxMonitor.gap_summary`
+reports them with the message's name and sender.
+
 Counters exist per message (on each :class:`RxState`) and in total (on the monitor).
 Per-frame processing is allocation-free: plain int/float attributes on preallocated objects.
 """
@@ -54,6 +60,7 @@ import can
 
 from brdct_common.codec import (Codebook, MessageCodec, DECODE_OK, DECODE_BAD_LENGTH,
                                 DECODE_CRC_ERROR)
+from brdct_common.realtime import GapLog
 from brdct_common.e2e_state_machine import (E2EStateMachine, P_ERROR, P_OK, P_REPEATED,
                                              P_WRONGSEQUENCE, SM_INIT, SM_NODATA, SM_SEVERITY, SM_VALID)
 
@@ -144,6 +151,17 @@ class RxMonitor:
         self.unknown_id = 0
         for name in COUNTER_NAMES:
             setattr(self, name, 0)
+        #: receive gaps longer than the message's timeout (module docstring)
+        self.gaps = GapLog()
+        senders = {m.frame_id: m.senders for m in codebook.db.messages} if hasattr(codebook, "db") else {}
+        self._senders = [",".join(senders.get(s.codec.frame_id, ())) for s in self.states]
+
+    def gap_summary(self) -> dict:
+        """Exit report of the receive gaps (JSON-ready): ``gaps`` = [[start host monotonic s,
+        length s, message, sender]]."""
+        g = self.gaps
+        return {"count": g.count, "recorded": min(g.count, g.capacity),
+                "gaps": [list(x) for x in g.gaps([s.name for s in self.states], self._senders)]}
 
     def index(self, name: str) -> int:
         """Position of message ``name`` in :attr:`states` (start-up only)."""
@@ -228,11 +246,17 @@ class RxMonitor:
                 self.lost += ahead - 1
             state.accepted_counter = counter
             codec.commit()
+            gap = now_s - state.last_rx_s
+            if gap > state.timeout_s and state.accepted and state.timeout_s > 0.0:
+                self.gaps.note(state.index, gap)
             state.last_rx_s = now_s
             state.fresh = True
             state.valid = _usable(sm_state)
         else:
             codec.commit()
+            gap = now_s - state.last_rx_s
+            if gap > state.timeout_s and state.accepted and state.timeout_s > 0.0:
+                self.gaps.note(state.index, gap)
             state.last_rx_s = now_s
             state.fresh = True
             state.valid = True

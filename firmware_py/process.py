@@ -201,6 +201,8 @@ class TcuProcess:
             "deadline": self.monitor.summary(),
             "clock_t0_perf_s": self.clock_t0_s,
             "stalls": self.stalls.summary(),
+            # receive gaps past the message timeout (host monotonic start; input-timeout attribution)
+            "rx_gaps": rx.gap_summary(),
             "rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,
                    "out_of_order": rx.out_of_order, "crc_error": rx.crc_error,
                    "bad_length": rx.bad_length, "out_of_range": rx.out_of_range,

@@ -367,6 +367,7 @@ class PlantProcess:
             "plant_flags": b.flags, "self_lock_events": b.self_lock_events,
             "plant_tick_compute": self.monitor.summary(),
             "plant_stalls": self.stalls.summary(),
+            "plant_rx_gaps": rx.gap_summary(),
             "params_source": b.params.source, "params_sha256": b.params.sha256,
             "bench_variation": (b.params.variation.as_dict() if b.params.variation is not None else None),
         })

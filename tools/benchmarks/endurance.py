@@ -46,7 +46,7 @@ def _wait(proc: subprocess.Popen, timeout_s: float):
 def run_endurance(duration_s: float, out: Path, *, bus: str = "auto", channel: str | None = None,
                   realtime_setup: bool = True, cpus: list[int] | None = None,
                   plant_realtime_setup: bool = True, plant_cpus: list[int] | None = None,
-                  record: str = "log") -> dict:
+                  record: str = "blf,log", record_writer: str = "process") -> dict:
     iface, ch = resolve_bus(bus, channel)
     out.mkdir(parents=True, exist_ok=True)
     py = sys.executable
@@ -56,13 +56,12 @@ def run_endurance(duration_s: float, out: Path, *, bus: str = "auto", channel: s
         fw_cmd.append("--realtime-setup")
         for c in cpus or ():
             fw_cmd += ["--cpu", str(c)]
-    # CAN recording: the canutils log only. python-can's BLFWriter zlib-compresses a 128 kB
-    # container every ~1000 frames inside the plant's loop (measured 2-3 ms under FIFO, 13-20
-    # ms on the loaded host): a periodic plant stall past the 1.5 ms timeout that made every
-    # launch end in an input-timeout fault reset (issue 10; a writer thread in
-    # brdct_common/recording.py would let the plant keep BLF as well).
+    # CAN recording: BLF and the canutils log, written by the recorder's writer process. Inline
+    # (record_writer="inline"), python-can's BLFWriter zlib-compresses a 128 kB container every
+    # ~1000 frames inside the plant's loop (13-20 ms on the loaded host): a periodic plant stall
+    # past the 1.5 ms timeout that made every launch end in an input-timeout fault reset.
     pl_cmd = [py, "-m", "plant_sim", *common, "--scenario", "endurance", "--out", str(out),
-              "--max-seconds", str(duration_s), "--quiet", "--record", record]
+              "--max-seconds", str(duration_s), "--quiet", "--record", record, "--record-writer", record_writer]
     if realtime_setup and plant_realtime_setup:
         # The plant is a real-time loop too: without SCHED_FIFO it is preempted by the FIFO
         # firmware (which spins before every deadline) and by every other process on the host,
@@ -89,7 +88,7 @@ def run_endurance(duration_s: float, out: Path, *, bus: str = "auto", channel: s
         fw_rc, fw_ru = _wait(fw, 10.0) if fw.returncode is None else (fw.returncode, None)
         t_pl = time.monotonic() - t0
     wall = time.monotonic() - t0
-    res = {"duration_s": duration_s, "bus": iface, "channel": ch, "wall_s": wall, "interrupted": interrupted,
+    res = {"duration_s": duration_s, "bus": iface, "record": record, "record_writer": record_writer, "channel": ch, "wall_s": wall, "interrupted": interrupted,
            "plant_exit": pl_rc, "firmware_exit": fw_rc,
            "plant_stderr_tail": (pl.stderr.read() if pl.stderr else "").splitlines()[-5:],
            "firmware_stderr_tail": (fw.stderr.read() if fw.stderr else "").splitlines()[-5:]}
@@ -120,14 +119,23 @@ def attribution(res: dict, window_s: float = 0.5) -> dict:
     codes = pl.get("fault_reset_codes", [None] * len(resets))
     # times printed from the firmware's t = 0 (its event times), else from the first record
     t_ref = fw.get("clock_t0_perf_s") or min([*resets, *(a for v in stalls.values() for a, _ in v)], default=0.0)
+    # the firmware's receive gaps: an input-timeout reset is the silence the firmware measured
+    gaps = [tuple(x) for x in fw.get("rx_gaps", {}).get("gaps", [])]
     rows = []
-    for a, code in zip(attribute_fault_resets(resets, stalls, window_s), codes):
+    for a, code in zip(attribute_fault_resets(resets, stalls, window_s, codes=codes, gaps=gaps), codes):
         st = a["stall"]
-        rows.append({"t_s": a["t_s"] - t_ref, "fault_code": code,
+        g = a["gap"]
+        rows.append({"t_s": a["t_s"] - t_ref, "fault_code": code, "cause": a["cause"],
+                     "gap": None if g is None else {
+                         "message": g["message"], "sender": g["sender"], "t_s": g["start_s"] - t_ref,
+                         "length_s": g["length_s"], "lead_s": g["lead_s"],
+                         "overlapping": [[p, t - t_ref, ln] for p, t, ln in g["overlapping"]]},
                      "stall": None if st is None else {"process": st["process"], "t_s": st["start_s"] - t_ref,
                                                        "length_s": st["length_s"], "lead_s": st["lead_s"]}})
     long_stalls = {k: sum(1 for _, ln in v if ln + 0.0005 > COMMAND_TIMEOUT_S) for k, v in stalls.items()}
-    return {"window_s": window_s, "resets": rows, "unattributed": sum(1 for r in rows if r["stall"] is None),
+    return {"window_s": window_s, "resets": rows,
+            "unattributed": sum(1 for r in rows if r["stall"] is None and r.get("gap") is None),
+            "firmware_rx_gaps": fw.get("rx_gaps", {}).get("count", 0),
             "long_stalls": long_stalls,
             "stalls_truncated": {k: d.get("count", 0) - d.get("recorded", 0)
                                  for k, d in (("firmware", fw.get("stalls", {})), ("plant", pl.get("plant_stalls", {})))}}
@@ -139,13 +147,22 @@ def format_attribution(att: dict, limit: int = 20) -> list:
     rows = att.get("resets", [])
     for r in rows[:limit]:
         st = r["stall"]
-        cause = ("no stall in the %.1f s before it" % att["window_s"]) if st is None else \
-            f"{st['process']} stall at {st['t_s']:.4f} s, {st['length_s'] * 1e3:.2f} ms long, {st['lead_s'] * 1e3:.1f} ms before"
+        g = r.get("gap")
+        if g is not None:
+            inside = ", ".join(f"{p} {ln * 1e3:.2f} ms" for p, _, ln in g["overlapping"]) or "none"
+            cause = (f"{g['message']} ({g['sender']}'s frames) missing {g['length_s'] * 1e3:.2f} ms from "
+                     f"{g['t_s']:.4f} s, {g['lead_s'] * 1e3:.1f} ms before; stalls in the gap: {inside}")
+        elif st is None:
+            cause = "no stall in the %.1f s before it" % att["window_s"]
+        else:
+            cause = f"{st['process']} stall at {st['t_s']:.4f} s, {st['length_s'] * 1e3:.2f} ms long, " \
+                    f"{st['lead_s'] * 1e3:.1f} ms before"
         lines.append(f"fault reset at {r['t_s']:.4f} s (code {r['fault_code']}): {cause}")
     if len(rows) > limit:
         lines.append(f"... {len(rows) - limit} more fault resets in endurance.json")
     ls = att.get("long_stalls", {})
-    lines.append(f"fault resets {len(rows)}, unattributed {att.get('unattributed', 0)}; stalls >= command timeout "
+    lines.append(f"fault resets {len(rows)}, unattributed {att.get('unattributed', 0)}; firmware receive gaps "
+                 f"> timeout {att.get('firmware_rx_gaps', 0)}; stalls >= command timeout "
                  f"(1.5 ms silence): firmware {ls.get('firmware', 0)}, plant {ls.get('plant', 0)}")
     return lines
 
@@ -158,7 +175,8 @@ def format_report(res: dict) -> str:
     fw = res.get("firmware", {})
     pl = res.get("plant", {})
     lines = [f"endurance: {res['duration_s']:.0f} s real time, bus {res['bus']}, wall {res['wall_s']:.1f} s, "
-             f"exits plant {res['plant_exit']} firmware {res['firmware_exit']}"]
+             f"exits plant {res['plant_exit']} firmware {res['firmware_exit']}; CAN recording "
+             f"{res.get('record')} ({res.get('record_writer')} writer; {pl.get('can_recorder')})"]
     lines.append(f"{'process':<10}{'ticks':>9}{'late p50 us':>12}{'p99 us':>10}{'p99.9 us':>10}{'max us':>10}"
                  f"{'overruns':>10}{'compute p99 us':>16}{'CPU %':>8}")
     for name, d in (("firmware", fw.get("deadline", {})), ("plant", pl.get("plant_tick_compute", {}))):
@@ -192,6 +210,9 @@ def main(argv=None) -> int:
                     help="do not try SCHED_FIFO / mlockall / affinity in the firmware")
     ap.add_argument("--cpu", type=int, action="append", default=None, help="firmware CPU affinity (repeatable)")
     ap.add_argument("--plant-cpu", type=int, action="append", default=None, help="plant CPU affinity (repeatable)")
+    ap.add_argument("--record", default="blf,log", help="plant CAN log formats (default blf,log)")
+    ap.add_argument("--record-writer", default="process", choices=("process", "inline"),
+                    help="plant CAN log writers in a writer process (default) or inline in its loop")
     ap.add_argument("--no-plant-realtime-setup", action="store_true",
                     help="run the plant without SCHED_FIFO / mlockall / frozen GC (the firmware keeps its own)")
     args = ap.parse_args(argv)
@@ -200,7 +221,8 @@ def main(argv=None) -> int:
         return 2
     res = run_endurance(args.duration, Path(args.out), bus=args.bus, channel=args.channel,
                         realtime_setup=not args.no_realtime_setup, cpus=args.cpu,
-                        plant_realtime_setup=not args.no_plant_realtime_setup, plant_cpus=args.plant_cpu)
+                        plant_realtime_setup=not args.no_plant_realtime_setup, plant_cpus=args.plant_cpu,
+                        record=args.record, record_writer=args.record_writer)
     print(format_report(res))
     return 0 if res["plant_exit"] == 0 and res["firmware_exit"] == 0 else 1
 

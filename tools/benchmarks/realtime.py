@@ -116,6 +116,10 @@ def main(argv=None) -> int:
     ap.add_argument("--plant-cpu", type=int, action="append", default=None,
                     help="plant CPU affinity (repeatable; default 1 on a host with 2 or more CPUs)")
     ap.add_argument("--no-pinning", action="store_true", help="leave both processes unpinned")
+    ap.add_argument("--record", default="blf,log", help="plant CAN log formats (default blf,log)")
+    ap.add_argument("--record-writer", default="process", choices=("process", "inline", "both"),
+                    help="plant CAN log writers: in a writer process (default), inline in its loop, or "
+                         "'both': the bench twice, inline then process, to compare their stalls")
     ap.add_argument("--bare-child", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--json", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -138,12 +142,26 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     load_before = os.getloadavg()
     bare = _run_bare_child(args.bare_seconds, args.cpu, out)
-    res = run_endurance(args.duration, out / "bench", bus=args.bus, channel=args.channel, cpus=args.cpu,
-                        plant_cpus=args.plant_cpu)
+    writers = ("inline", "process") if args.record_writer == "both" else (args.record_writer,)
+    results = {}
+    for writer in writers:
+        sub = out / ("bench" if len(writers) == 1 else f"bench-{writer}")
+        results[writer] = run_endurance(args.duration, sub, bus=args.bus, channel=args.channel, cpus=args.cpu,
+                                        plant_cpus=args.plant_cpu, record=args.record, record_writer=writer)
     load_after = os.getloadavg()
-    (out / "realtime.json").write_text(json.dumps({"bare_loop": bare, "bench": res}, indent=2, default=str))
-    print(format_report(bare, res, load_before, load_after))
-    return 0 if res["plant_exit"] == 0 and res["firmware_exit"] == 0 else 1
+    (out / "realtime.json").write_text(json.dumps({"bare_loop": bare, "bench": results}, indent=2, default=str))
+    for writer, res in results.items():
+        print(f"=== CAN recording {args.record}, {writer} writer")
+        print(format_report(bare, res, load_before, load_after))
+    if len(results) > 1:
+        print("=== stalls by writer (ticks > 1.5 ms late; stalls >= the 1.5 ms command timeout)")
+        for writer, res in results.items():
+            pl = res.get("plant", {})
+            ls = res.get("attribution", {}).get("long_stalls", {})
+            print(f"{writer:<8} plant >1.5 ms {pl.get('plant_stalls', {}).get('over_count', 0):>5}  "
+                  f"long stalls plant {ls.get('plant', 0):>4} firmware {ls.get('firmware', 0):>4}  "
+                  f"fault resets {pl.get('fault_resets')}  up-shifts {pl.get('upshifts')}")
+    return 0 if all(r["plant_exit"] == 0 and r["firmware_exit"] == 0 for r in results.values()) else 1
 
 
 if __name__ == "__main__":
