@@ -273,7 +273,7 @@ def attribute_fault_resets(resets_s, stalls_by_process: dict, window_s: float = 
     Input timeouts: with ``codes`` (each reset's fault code) and ``gaps`` (the firmware's
     receive gaps, ``[(start s, length s, message, sender)]`` from :class:`GapLog`), a reset
     whose code is in ``timeout_codes`` (FAULT_INPUT_TIMEOUT = 1) is attributed to the latest gap
-    that ended in ``[t - window_s, t]``: the silence that timed out, and the sender whose
+    that began in ``[t - window_s, t)``: the silence that timed out, and the sender whose
     frames were missing. ``gap`` then also lists the stalls of any process overlapping it
     (``overlapping``, [(process, start, length)]: both loops' jitter together when neither
     alone is a stall), and ``stall`` is the longest of those (None if there is none).
@@ -289,8 +289,10 @@ def attribute_fault_resets(resets_s, stalls_by_process: dict, window_s: float = 
         gap = None
         if gaps and code in timeout_codes:
             for start, length, message, sender in gaps:
-                end = start + length
-                if t - window_s <= end <= t and (gap is None or end > gap["start_s"] + gap["length_s"]):
+                # the gap began before the reset; it may close after the plant saw the fault
+                # (the firmware's fault status can reach the plant before the plant's next
+                # frame reaches the firmware), so its end is not required to precede t
+                if t - window_s <= start < t and (gap is None or start > gap["start_s"]):
                     gap = {"message": message, "sender": sender, "start_s": start, "length_s": length,
                            "lead_s": t - start}
         best = None

@@ -177,14 +177,16 @@ def test_can_utils_log2asc_sees_one_channel_and_the_directions(tmp_path):
     assert str(datetime.datetime.fromtimestamp(rec.time_offset_s).year) in text.splitlines()[0]
 
 
-def test_recording_bus_per_frame_path_allocates_nothing(tmp_path):
+@pytest.mark.parametrize("writer", ["inline", "process"])
+def test_recording_bus_per_frame_path_allocates_nothing(tmp_path, writer):
     """RecordingBus.send/recv and CanRecorder.record (on the tick path) create no list, dict,
-    tuple, set, str or bound method (the batch is written later, in idle work)."""
+    tuple, set, str or bound method (the batch is written later, in idle work: inline, or
+    packed into the writer process's pipe)."""
     import sys
     sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
     from _alloc import TickAllocationChecker
     channel = f"alloc-{time.monotonic_ns()}"
-    rec = CanRecorder(tmp_path, formats=("log",), batch_frames=4096, channel="vcan0")
+    rec = CanRecorder(tmp_path, formats=("log",), batch_frames=4096, channel="vcan0", writer=writer)
     sim = [0.0]
     clock = sim.__getitem__
     a = RecordingBus(open_bus("virtual", channel), rec, clock=lambda: clock(0))
