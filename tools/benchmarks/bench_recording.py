@@ -2,10 +2,14 @@
 log, ASC, MF4 batched) against python-can's MF4Writer frame by frame, measured in one run.
 
 Per frame: the tick-path copy (``CanRecorder.record``) and the batch write (``write_pending``,
-idle work); medians and p99 over batches of 200 48-byte CAN FD frames. Prints numbers, asserts
-nothing (docs/recordings.md quotes them)."""
+idle work) with the writers inline, and the same with the writer process (``writer="process"``:
+what the loop still pays is packing the frames into the pipe); medians and p99 over batches of
+200 48-byte CAN FD frames. ``--lockstep``: the two-process lockstep bench (upshift-validation)
+with each recording choice, its speed over real time. Prints numbers, asserts nothing
+(docs/recordings.md quotes them)."""
 from __future__ import annotations
 
+import json
 import statistics
 import sys
 import tempfile
@@ -23,10 +27,10 @@ def _p99(x):
     return sorted(x)[min(len(x) - 1, int(0.99 * len(x)))]
 
 
-def measure(formats, frames, batch: int = 200) -> dict:
+def measure(formats, frames, batch: int = 200, writer: str = "inline") -> dict:
     from brdct_common.recording import CanRecorder
     with tempfile.TemporaryDirectory(prefix="brdct-bench-rec-") as d:
-        rec = CanRecorder(d, formats=formats, batch_frames=256, channel="vcan0", time_offset_s=None)
+        rec = CanRecorder(d, formats=formats, batch_frames=256, channel="vcan0", time_offset_s=None, writer=writer)
         t_rec, t_wr = [], []
         for k in range(0, len(frames), batch):
             t0 = time.perf_counter()
@@ -55,13 +59,51 @@ def measure_plain_mf4(frames, batch: int = 200) -> dict:
     return {"record_us": float("nan"), "write_us": statistics.median(t_wr), "write_p99_us": _p99(t_wr)}
 
 
+def lockstep(cases, repeats: int = 3) -> list:
+    """Two-process lockstep bench (upshift-validation over brdct_unix) per recording choice;
+    returns [(label, [speed_vs_realtime per repeat], [wall s])], repeats interleaved."""
+    from pathlib import Path
+
+    from tools.run.launcher import run_bench
+    got = {c: ([], []) for c in cases}
+    with tempfile.TemporaryDirectory(prefix="brdct-bench-rec-ls-") as d:
+        for k in range(repeats):
+            for record, writer in cases:
+                out = Path(d) / f"{record.replace(',', '-')}-{writer}-{k}"
+                res = run_bench("upshift-validation", out, bus="brdct_unix", quiet=True,
+                                extra_plant=["--record", record, "--record-writer", writer])
+                pl = json.loads((out / "plant_summary.json").read_text())
+                got[(record, writer)][0].append(pl["speed_vs_realtime"])
+                got[(record, writer)][1].append(pl["wall_time_s"])
+                if res.get("plant_exit", 0) not in (0, None):
+                    print(f"lockstep {record} {writer}: plant exit {res.get('plant_exit')}", file=sys.stderr)
+    return [(f"{r} ({w} writer)", *got[(r, w)]) for r, w in cases]
+
+
 def main(argv=None) -> int:
     from brdct_common.recording import mf4_available
+    if argv is None:
+        argv = sys.argv[1:]
+    if "--lockstep" in argv:
+        cases = [("blf,log", "inline"), ("blf,log", "process")]
+        if mf4_available():
+            cases += [("blf,log,mf4", "inline"), ("blf,log,mf4", "process")]
+        print(f"{'lockstep bench, recording':<40} {'x real time median':>19} {'min':>6} {'max':>6} {'wall s median':>14}")
+        rows = lockstep(cases)
+        base = statistics.median(rows[1][1])
+        for name, speeds, walls in rows:
+            print(f"{name:<40} {statistics.median(speeds):19.2f} {min(speeds):6.2f} {max(speeds):6.2f} "
+                  f"{statistics.median(walls):14.1f}")
+        for name, speeds, _ in rows:
+            print(f"{name}: {statistics.median(speeds) / base:.2f}x the speed of blf,log (process writer)")
+        return 0
     frames = _frames(4000)
     cases = [("blf",), ("log",), ("asc",)]
     if mf4_available():
         cases += [("mf4",), ("blf", "log", "mf4")]
     rows = [(",".join(c), measure(c, frames)) for c in cases]
+    rows += [(",".join(c) + " (writer process: loop side)", measure(c, frames, writer="process"))
+             for c in [("blf", "log")] + ([("blf", "log", "mf4")] if mf4_available() else [])]
     if mf4_available():
         rows.append(("mf4 (python-can MF4Writer per frame)", measure_plain_mf4(frames)))
     print(f"{'writers':<40} {'record us/frame':>16} {'write us/frame median':>22} {'p99':>8}")
