@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The test command (README, .ci/run): set up .venv, run the host test suite, then the
-# end-to-end test over real SocketCAN vcan0 -- natively if vcan0 exists, else inside
+# vcan tests (two-process bench, UDS diagnostics) over real SocketCAN vcan0 -- natively if vcan0 exists, else inside
 # ../shared/vcan-vm/run (a small VM with vcan), else say clearly that it was skipped.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -22,7 +22,7 @@ echo "== host tests (everything except the vcan end-to-end test)"
 run_pytest "$PY" -m pytest -m "not vcan" -q
 host_rc=$?
 
-echo "== end-to-end over SocketCAN vcan0"
+echo "== vcan tests over SocketCAN vcan0 (two-process bench, UDS)"
 # the VM helper lives in shared/ beside the checkout (../shared); BRDCT_VCAN_VM overrides
 VM=${BRDCT_VCAN_VM:-}
 if [ -z "$VM" ]; then
@@ -35,12 +35,12 @@ fi
 VM=${VM:-../shared/vcan-vm/run}
 vcan_rc=0
 if [ -e /sys/class/net/vcan0 ]; then
-    run_pytest "$PY" -m pytest -m vcan -q -rs tests/test_bench_e2e.py
+    run_pytest "$PY" -m pytest -m vcan -q -rs tests/test_bench_e2e.py tests/test_uds_vcan.py
     vcan_rc=$?
 elif [ -f "$VM" ]; then
     bash "$VM" --setup-only || { echo "test.sh: vcan-vm setup failed" >&2; vcan_rc=1; }
     if [ "$vcan_rc" -eq 0 ]; then
-        run_pytest bash "$VM" --rw . --timeout 1800 -- "$PY" -m pytest -m vcan -q -rs tests/test_bench_e2e.py
+        run_pytest bash "$VM" --rw . --timeout 2700 -- "$PY" -m pytest -m vcan -q -rs tests/test_bench_e2e.py tests/test_uds_vcan.py
         vcan_rc=$?
     fi
 else
