@@ -27,7 +27,7 @@ from typing import Any, Optional
 import can
 from can.interfaces.virtual import VirtualBus
 
-__all__ = ["BusOpenError", "BUS_KINDS", "open_bus", "vcan_available", "describe_bus"]
+__all__ = ["BusOpenError", "BUS_KINDS", "open_bus", "vcan_available", "describe_bus", "second_channel"]
 
 BUS_KINDS = ("auto", "socketcan", "virtual", "brdct_unix")
 DEFAULT_SOCKETCAN_CHANNEL = "vcan0"
@@ -171,6 +171,18 @@ def open_bus(kind: str = "auto", channel: Optional[str] = None, fd: bool = True,
         if kind == "socketcan" and not vcan_available(channel):
             reason += f"; no such network interface (/sys/class/net/{channel} does not exist)"
         raise BusOpenError(kind, channel, reason) from exc
+
+
+def second_channel(kind: str, channel: Optional[str]) -> str:
+    """The default second channel beside ``channel`` (XCP, docs/xcp.md): ``vcan0`` -> ``vcan1``,
+    ``can0`` -> ``can1``; a brdct_unix channel ``NAME`` -> ``NAME-xcp`` (a separate directory,
+    so the control bus never carries the XCP frames)."""
+    if kind == "socketcan" or (channel or "").startswith(("vcan", "can")):
+        base = channel or DEFAULT_SOCKETCAN_CHANNEL
+        stem = base.rstrip("0123456789")
+        digits = base[len(stem):]
+        return f"{stem}{int(digits) + 1 if digits else 1}"
+    return f"{channel or DEFAULT_UNIX_CHANNEL}-xcp"
 
 
 def describe_bus(bus: can.BusABC) -> str:

@@ -42,7 +42,27 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--security", default=None,
                     help="SecurityAccess configuration (TOML, outside the repo; default $BRDCT_SECURITY_CONFIG, "
                          "else the documented development key)")
+    ap.add_argument("--xcp", action="store_true",
+                    help="run the XCP-on-CAN slave on a second channel (docs/xcp.md)")
+    ap.add_argument("--xcp-bus", default=None, choices=BUS_KINDS,
+                    help="bus kind of the XCP channel (default: the kind of --bus)")
+    ap.add_argument("--xcp-channel", default=None,
+                    help="XCP channel (default: vcan0 -> vcan1, can0 -> can1, brdct_unix NAME -> NAME-xcp)")
     return ap
+
+
+def _open_xcp_bus(args, control_bus):
+    """The second channel for XCP (docs/can_contract.md: XCP is not on the control bus)."""
+    from brdct_common.transport import second_channel
+    kind = args.xcp_bus or ("socketcan" if type(control_bus).__name__ == "SocketcanBus" else
+                            "brdct_unix" if type(control_bus).__name__ == "UnixSocketBus" else args.bus)
+    channel = args.xcp_channel or second_channel(kind, getattr(control_bus, "channel", None) or args.channel)
+    kw = {}
+    if kind == "brdct_unix":
+        # real time: a master that does not read loses DAQ frames (counted), the tick never
+        # waits for it; lockstep: it slows the simulation instead of losing samples
+        kw["send_timeout"] = 0.0 if args.clock == "realtime" else 1.0
+    return open_bus(kind, channel, fd=False, **kw), kind, channel
 
 
 def build_application(variant: str, node, calibration=None, strategy=None, coefficients=None):
@@ -108,6 +128,26 @@ def main(argv=None) -> int:
         print(f"brdct firmware: {exc}", file=sys.stderr)
         node.close()
         return 2
+    xcp = None
+    if args.xcp:
+        from .xcp.slave import attach_xcp
+        try:
+            xcp_bus, xcp_kind, xcp_channel = _open_xcp_bus(args, bus)
+        except BusOpenError as exc:
+            print(f"brdct firmware: xcp: {exc}", file=sys.stderr)
+            diag.close()
+            node.close()
+            return 3
+        try:
+            xcp = attach_xcp(proc, xcp_bus, security_file=args.security)
+        except ParamError as exc:
+            print(f"brdct firmware: {exc}", file=sys.stderr)
+            xcp_bus.shutdown()
+            diag.close()
+            node.close()
+            return 2
+        print(f"brdct firmware: xcp: slave on {xcp_kind} {xcp_channel} (CMD 0x{xcp.id_master:03X}, "
+              f"RES/DAQ 0x{xcp.id_slave:03X})", file=sys.stderr)
     if args.realtime_setup:
         from brdct_common.realtime import configure_realtime
         rep = configure_realtime(priority=args.priority, cpus=args.cpu)
@@ -119,6 +159,8 @@ def main(argv=None) -> int:
         summary = proc.run()
     finally:
         diag.close()
+        if xcp is not None:
+            xcp.close()
         node.close()
     if args.adaptation_file:
         try:
@@ -127,6 +169,8 @@ def main(argv=None) -> int:
             print(f"brdct firmware: cannot write {args.adaptation_file}: {exc.strerror}", file=sys.stderr)
     if out is not None:    # the diagnostic server's counters beside the firmware summary
         (out / "diagnostics_summary.json").write_text(json.dumps(diag.summary(), indent=2))
+        if xcp is not None:
+            (out / "xcp_summary.json").write_text(json.dumps(xcp.summary(), indent=2))
     print("brdct firmware: " + json.dumps({k: summary.get(k) for k in (
         "ticks", "final_phase", "final_gear", "shift_count", "error", "end_reason")}), file=sys.stderr)
     d = summary["deadline"]

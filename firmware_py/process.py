@@ -63,6 +63,7 @@ class TcuProcess:
         self._released = False
         self.realtime_report = None
         self.diagnostics = None          # firmware_py.diagnostics.UdsServer (attach_diagnostics)
+        self.xcp = None                  # firmware_py.xcp.XcpSlave (attach_xcp), second channel
         self._getters = tuple(g for _, g in LOG_COLUMNS)
         self._n_columns = len(self._getters)
 
@@ -122,6 +123,8 @@ class TcuProcess:
         self._send(t, tick)
         if self.diagnostics is not None:
             self.diagnostics.tick()      # DTC status, at most one diagnostic frame (bounded)
+        if self.xcp is not None:
+            self.xcp.tick(tick)          # DAQ frames (at most MAX_ODTS), calibration page swap
         compute = time.perf_counter() - t0
         self.monitor.record(compute, lateness)
         st = self.app.state
