@@ -23,6 +23,7 @@ COMMANDS = {
     "faults": ("tools.analysis.fault_campaign", "fault campaign table"),
     "benchmark": ("tools.benchmarks.benchmark", "benchmarks: firmware, plant, codec, unix-bus, endurance"),
     "diag": ("tools.cli.diag", "UDS tester for the TCU: dtc, clear, read DID, reset (udsoncan)"),
+    "a2l": ("tools.cli.a2l", "the ASAP2 (A2L) file of the TCU's XCP slave, from the firmware's registry"),
 }
 
 
