@@ -42,11 +42,32 @@ class DaqCollector(FrameAcquisitionPolicy):
             return self.cond.wait_for(lambda: pred(self.frames), timeout=timeout_s)
 
 
-def xcp_master(bus, timeout_s: float = 2.0, policy=None) -> Master:
+def xcp_master(bus, timeout_s: float = 2.0, policy=None, key_function=None) -> Master:
+    """``key_function(resource, seed) -> key``: pyxcp's ``seed_n_key_function`` (cond_unlock)."""
     app = create_application_from_config({
         "Transport": {"CAN": {"can_id_master": CAN_ID_MASTER, "can_id_slave": CAN_ID_SLAVE, "fd": False,
                               "max_dlc_required": False},
                       },
     }, log_level=logging.WARNING)
     app.transport.timeout = timeout_s
+    # errors are what the tests check: no retries or automatic recovery by pyxcp's error matrix
+    app.general.disable_error_handling = True
+    if key_function is not None:
+        app.general.seed_n_key_function = key_function
     return Master("can", app, policy=policy or DaqCollector(), transport_layer_interface=bus)
+
+
+def connect(master, attempts: int = 60):
+    """CONNECT until the slave answers (bounded: attempts x the transport timeout)."""
+    from pyxcp.types import XcpTimeoutError
+    for _ in range(attempts):
+        try:
+            return master.connect()
+        except XcpTimeoutError:
+            continue
+    raise RuntimeError("the XCP slave never answered CONNECT")
+
+
+def error_code(exc) -> str:
+    """The XCP error name of a pyxcp XcpResponseError (e.g. 'ERR_OUT_OF_RANGE')."""
+    return str(exc.get_error_code())

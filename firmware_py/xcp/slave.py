@@ -86,7 +86,7 @@ class _Odt:
 
 class _DaqList:
     __slots__ = ("odts", "event", "prescaler", "mode", "running", "selected", "first_pid", "fill",
-                 "period", "count")
+                 "period")
 
     def __init__(self):
         self.odts: list[_Odt] = []
@@ -98,7 +98,6 @@ class _DaqList:
         self.first_pid = 0
         self.fill = ()        # per tick: tuple of (pack_into, data, offset, getter) and (msg) per ODT
         self.period = 1
-        self.count = 0
 
 
 class XcpSlave:
@@ -148,10 +147,8 @@ class XcpSlave:
         self._tick_no = tick
         ts = (tick * TICK_US) & 0xFFFFFFFF
         for dl in self._running:
-            dl.count += 1
-            if dl.count < dl.period:
-                continue
-            dl.count = 0
+            if tick % dl.period:
+                continue                 # event 1: ticks 0, 20, 40, ... (the 10 ms task's ticks)
             for odt_fill in dl.fill:
                 msg = odt_fill[0]
                 data = msg.data
@@ -171,6 +168,8 @@ class XcpSlave:
 
     # ------------------------------------------------------------------ idle work
     def service(self) -> None:
+        """At most one command per call, i.e. per tick: the idle work stays bounded, and a
+        command that follows a calibration write is answered after the swap's tick boundary."""
         bus = self.bus
         while True:
             try:
@@ -184,6 +183,7 @@ class XcpSlave:
             response = self.handle(bytes(msg.data[:msg.dlc]))
             if response is not None:
                 self._send_cto(response)
+            return
 
     def _send_cto(self, payload: bytes) -> None:
         try:
@@ -545,7 +545,6 @@ class XcpSlave:
         dl.fill = tuple(fill)
         dl.first_pid = first_pid
         dl.period = EVENTS[dl.event][2] * dl.prescaler
-        dl.count = dl.period - 1        # the first sample on the next tick of the event
 
     def _rebuild_running(self) -> None:
         self._running = [dl for dl in self.daq if dl.running]
