@@ -283,7 +283,7 @@ def test_daq_two_seconds_and_live_calibration_against_firmware_log(tmp_path):
     cal_kp = load_calibration(default_calibration_path("brdct")).control.force_kp
     kp = [(ts // TICK_US, v["force_kp_in_effect"]) for ts, v in tick_samples]
     assert {k for tick, k in kp if tick <= boundary} == {cal_kp}
-    assert {k for tick, k in kp if tick > boundary} == {pytest.approx(0.3)}
+    assert {k for tick, k in kp if tick > boundary} == {_f32(struct.pack("<f", 0.3))}
     # the firmware's signals: those of the run without XCP up to the boundary, different after
     cols = [c for c in log[0] if c != "compute_us"]
     first_diff = next((i for i, (a, b) in enumerate(zip(log, ref_log))
