@@ -29,7 +29,7 @@ def _num(x: float) -> str:
     return repr(float(x)) if isinstance(x, float) else str(x)
 
 
-def if_data_xcp(baudrate: int = 500000) -> str:
+def if_data_xcp(baudrate: int = 1000000) -> str:
     ev = "\n".join(
         f'      /begin EVENT {_q(name)} {_q(name)} {number} DAQ 255 {cycle} {unit} 0 /end EVENT'
         for number, name, _, cycle, unit in s.EVENTS)
