@@ -200,8 +200,9 @@ class Bench:
         self.flags |= FLAG_RETRACTED
 
     # ------------------------------------------------------------------------------------
-    def _actuator_substep(self, act: Actuator, torque: float, h: float) -> None:
-        """Motor current loop, screw force, load and friction; semi-implicit Euler, end stops."""
+    def _actuator_substep(self, act: Actuator, normal_force: float, torque: float, h: float) -> None:
+        """Motor current loop, screw force, load and friction; semi-implicit Euler, end stops.
+        ``normal_force``: N at act.x, computed at the start of this substep."""
         pa = self.params.actuator
         act.current += (act.current_cmd - act.current) * (h / pa.current_loop_tau)
         lim = pa.current_limit
@@ -211,7 +212,7 @@ class Bench:
             act.current = -lim
         f_m = self.screw_gain * act.current
         act.force_motor = f_m
-        load = self.pack.release_force(act.x, torque)
+        load = self.pack.load_force(act.x, normal_force, torque)
         act.load = load
         if act.stalled:
             act.v = 0.0
@@ -256,8 +257,9 @@ class Bench:
         s2 = self.w_ps - i2 * self.w_d
         eps = self.stick_speed
         R_c = self.R_c
-        cap1 = self.friction1.static(self.temp1, self.N1) * R_c * self.N1
-        cap2 = self.friction2.static(self.temp2, self.N2) * R_c * self.N2
+        # static mu at temp and N of this substep (Bench.step's kinetic_static)
+        cap1 = self.friction1.last_static * R_c * self.N1
+        cap2 = self.friction2.last_static * R_c * self.N2
         kin1 = self.mu1 * R_c * self.N1
         kin2 = self.mu2 * R_c * self.N2
         c1 = -eps < s1 < eps and cap1 > 0.0
@@ -419,12 +421,14 @@ class Bench:
             self.N2 = pack.normal_force(self.act2.x)
             s1 = self.w_ps - self.i1 * self.w_d
             s2 = self.w_ps - self.i2 * self.w_d
-            self.mu1 = f1.kinetic(s1 if s1 >= 0.0 else -s1, self.temp1, self.N1)
-            self.mu2 = f2.kinetic(s2 if s2 >= 0.0 else -s2, self.temp2, self.N2)
+            # also the static mu at the same temperature and N, for _clutch_torques
+            self.mu1 = f1.kinetic_static(s1 if s1 >= 0.0 else -s1, self.temp1, self.N1)
+            self.mu2 = f2.kinetic_static(s2 if s2 >= 0.0 else -s2, self.temp2, self.N2)
             self._power_source_substep(h)
             self._drivetrain_substep(h)
-            self._actuator_substep(self.act1, self.T_c1, h)
-            self._actuator_substep(self.act2, self.T_c2, h)
+            # act.x has not moved since N1/N2 were computed above
+            self._actuator_substep(self.act1, self.N1, self.T_c1, h)
+            self._actuator_substep(self.act2, self.N2, self.T_c2, h)
             self._thermal_substep(h)
         # self-locking (constraint 1 violated): the ramp closes itself under positive torque
         if self.T_c1 > 0.0 and not self.stuck1 and pack.self_locks(self.mu1):
