@@ -75,13 +75,97 @@ def _copy_message(msg: can.Message) -> can.Message:
     return c
 
 
+class _DequeQueue:
+    """A receive queue for :class:`FastVirtualBus`: a ``collections.deque`` with the part of
+    ``queue.Queue``'s interface python-can's VirtualBus uses (``put``, ``maxsize``), so stock
+    ``can.Bus(interface="virtual")`` instances on the same channel (loggers in tests) still
+    deliver into it.
+
+    Why no lock on the common path: ``deque.append`` and ``deque.popleft`` are atomic in
+    CPython (documented thread-safe for appends and pops from either end), and the in-process
+    lockstep harness runs both nodes in one thread and only polls (``recv(0.0)``). The
+    condition below is touched only when a receiver actually blocks (``recv(timeout > 0)`` on
+    an empty queue, e.g. a plant thread waiting in a test): the receiver sets ``waiting``
+    under the lock and re-checks the deque before it sleeps, so a sender that appended after
+    that re-check sees ``waiting`` and notifies; none is lost.
+    """
+
+    __slots__ = ("queue", "maxsize", "waiting", "cond")
+
+    def __init__(self) -> None:
+        self.queue: collections.deque = collections.deque()
+        self.maxsize = 0
+        self.waiting = False
+        self.cond = threading.Condition(threading.Lock())
+
+    def put(self, item, block: bool = True, timeout: Optional[float] = None) -> None:
+        self.queue.append(item)
+        if self.waiting:
+            self.put_notify()
+
+    def put_notify(self) -> None:
+        with self.cond:
+            self.cond.notify()
+
+    def get_wait(self, timeout: Optional[float]):
+        """Blocking receive (rare path): the oldest frame, or None after ``timeout`` s."""
+        q = self.queue
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self.cond:
+            self.waiting = True
+            try:
+                while not q:
+                    remaining = None if deadline is None else deadline - time.monotonic()
+                    if remaining is not None and remaining <= 0.0:
+                        return None
+                    self.cond.wait(remaining)
+                return q.popleft()
+            finally:
+                self.waiting = False
+
+
 class FastVirtualBus(VirtualBus):
-    """python-can's ``virtual`` bus with a copy per receiver that does not use deepcopy.
+    """python-can's ``virtual`` bus with a cheap copy per receiver and a lock-free receive queue.
 
     Same delivery semantics as :meth:`can.interfaces.virtual.VirtualBus.send` (one independent
     copy per other queue, timestamp / channel / is_rx set the same way, ``queue.Full`` becomes
-    ``CanOperationError``); only the copy is done by :func:`_copy_message`.
+    ``CanOperationError``); the copy is done by :func:`_copy_message` instead of deepcopy, and
+    an unbounded receive queue is a :class:`_DequeQueue` instead of ``queue.Queue`` (whose
+    ``get`` takes a lock and a condition per poll: ~20 % of an in-process lockstep run).
+    ``recv`` keeps BusABC's contract; without software filters it pops the deque directly.
     """
+
+    def __init__(self, channel: Any = None, receive_own_messages: bool = False,
+                 rx_queue_size: int = 0, **kwargs: Any) -> None:
+        super().__init__(channel=channel, receive_own_messages=receive_own_messages,
+                         rx_queue_size=rx_queue_size, **kwargs)
+        self._rxq = None
+        if rx_queue_size <= 0:
+            from can.interfaces import virtual as _virtual
+            dq = _DequeQueue()
+            with _virtual.channels_lock:
+                chan = self.channel
+                chan[chan.index(self.queue)] = dq
+                self.queue = dq
+            self._rxq = dq.queue
+
+    def recv(self, timeout: Optional[float] = None) -> Optional[can.Message]:
+        rxq = self._rxq
+        if rxq is None or self._filters is not None:
+            return super().recv(timeout)
+        if not self._open:
+            self._check_if_open()
+        if rxq:
+            return rxq.popleft()
+        if timeout is not None and timeout <= 0.0:
+            return None
+        return self.queue.get_wait(timeout)
+
+    def _recv_internal(self, timeout: Optional[float]):
+        if self._rxq is None:
+            return super()._recv_internal(timeout)
+        self._check_if_open()
+        return self.queue.get_wait(timeout if timeout is None or timeout > 0.0 else 0.0), False
 
     def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
         self._check_if_open()
@@ -95,9 +179,15 @@ class FastVirtualBus(VirtualBus):
             msg_copy.timestamp = timestamp
             msg_copy.channel = self.channel_id
             msg_copy.is_rx = bus_queue is not own
+            if type(bus_queue) is _DequeQueue:
+                _deque_append(bus_queue.queue, msg_copy)
+                if bus_queue.waiting:
+                    bus_queue.put_notify()
+                continue
             if bus_queue.maxsize <= 0:
-                # unbounded queue: what Queue.put does, without its generic bookkeeping (the
-                # lock and deque methods called through their types: no bound method per frame)
+                # unbounded queue.Queue (a stock virtual bus on the channel): what Queue.put
+                # does, without its generic bookkeeping (the lock and deque methods called
+                # through their types: no bound method per frame)
                 mutex = bus_queue.mutex
                 _lock_acquire(mutex)
                 try:

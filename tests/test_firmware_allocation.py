@@ -37,6 +37,14 @@ def test_firmware_tick_allocation_free_through_all_phases():
             st["collections"] += 1
 
     def measured_tick(t):
+        # gc.get_count() builds a 3-tuple after reading the counts, so the tuple that yields c0
+        # is counted in c1 whenever it is freshly allocated rather than taken from CPython's
+        # 3-tuple free list (it then goes back to the free list: no decrement). The plant's
+        # scenario keeps 3-tuples (its event log) and can empty that free list: the
+        # instrument itself then read as "1 object created inside the tick". One call just
+        # before puts a 3-tuple on the free list, so c0's tuple never counts; every object
+        # the tick creates still does.
+        gc.get_count()
         c0 = gc.get_count()[0]
         st["inside"] = True
         node.rx.check_timeouts(t)
