@@ -184,6 +184,12 @@ class CanNode:
             self.tx_filter.service(now_s, self)      # fault injection: release held frames
         if self.rx_filter is not None and self.rx_filter_service:
             self.rx_filter.service(now_s, self)
+        rxq = getattr(bus, "rx_deque", None)     # FastVirtualBus: pop its queue directly
+        if rxq is not None:
+            while rxq:
+                self._handle(rxq.popleft(), now_s)   # method calls: no bound method made
+                n += 1
+            return n
         while True:
             msg = bus.recv(0.0)
             if msg is None:

@@ -149,6 +149,14 @@ class FastVirtualBus(VirtualBus):
                 self.queue = dq
             self._rxq = dq.queue
 
+    @property
+    def rx_deque(self) -> Optional[collections.deque]:
+        """The receive deque, for a reader that empties it in one loop (CanNode.drain: no
+        ``recv`` call per frame and no final empty poll); None when ``recv`` must be used
+        (software filters set, bounded queue). Raises like ``recv`` on a closed bus."""
+        self._check_if_open()
+        return self._rxq if self._filters is None else None
+
     def recv(self, timeout: Optional[float] = None) -> Optional[can.Message]:
         rxq = self._rxq
         if rxq is None or self._filters is not None:
