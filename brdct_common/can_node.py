@@ -82,6 +82,8 @@ class CanNode:
         # with the tick's lockstep frame in one datagram. The order of frames is unchanged and
         # the peer acts only on the lockstep frame, so only the number of wake-ups changes.
         self._can_batch = hasattr(bus, "cork") and hasattr(bus, "uncork")
+        # decided once: a getattr miss per drain would raise (allocate) an AttributeError
+        self._deque_bus = hasattr(type(bus), "rx_deque")
         self.lockstep_batch = False
         self._corked = False
         if recorder is not None and hasattr(recorder, "write_pending"):
@@ -184,7 +186,7 @@ class CanNode:
             self.tx_filter.service(now_s, self)      # fault injection: release held frames
         if self.rx_filter is not None and self.rx_filter_service:
             self.rx_filter.service(now_s, self)
-        rxq = getattr(bus, "rx_deque", None)     # FastVirtualBus: pop its queue directly
+        rxq = bus.rx_deque if self._deque_bus else None   # FastVirtualBus: pop its queue directly
         if rxq is not None:
             while rxq:
                 self._handle(rxq.popleft(), now_s)   # method calls: no bound method made
