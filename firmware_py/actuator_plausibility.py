@@ -87,8 +87,12 @@ class ActuatorPlausibility:
         self.encoder_bad = [False, False]
         self.seized = [False, False]
 
-    def update(self, k: int, obs, ctrl, sensors_valid: bool, commanding: bool) -> None:
-        """Clutch k (0/1): ``obs`` its torque observer (updated this tick), ``ctrl`` the actuator
+    def update(self, k: int, obs, ctrl, sensors_valid: bool, commanding: bool,
+               force_N: float | None = None) -> None:
+        """Clutch k (0/1): ``force_N`` this tick's raw force-sensor reading [N] (not the observer's
+        part-friction corrected force: whether that correction runs is the controller's choice, and
+        the thresholds' margins cover the ~5 % part friction); ``obs`` its torque observer (updated
+        this tick: encoder count, position, pack maps), ``ctrl`` the actuator
         controller in effect (``current_cmd_A``, ``mode``, ``velocity``: last tick's command,
         which the sensors of this tick have seen); ``commanding``: that command was sent (not
         FAULT_SAFE)."""
@@ -98,6 +102,8 @@ class ActuatorPlausibility:
             self.judged[k] = False
             self.have_prev[k] = False          # no encoder speed across a gap
             return
+        if force_N is None:            # callers without the raw reading (unit tests): the observer's
+            force_N = obs.F_measured
         enc = obs.encoder_count
         v_enc = (enc - self.enc_prev[k]) * self.travel_per_count / self.dt if self.have_prev[k] else 0.0
         self.enc_prev[k] = enc
@@ -112,12 +118,12 @@ class ActuatorPlausibility:
             elif i < -lim:
                 i = -lim
             self.i_est[k] += (i - self.i_est[k]) * self.i_alpha
-            self.net_force_N[k] = self.kF * self.i_est[k] - obs.F_measured
+            self.net_force_N[k] = self.kF * self.i_est[k] - force_N
         else:
             # open-loop retract (or nothing sent): the current is not known
             self.i_est[k] = 0.0
             self.net_force_N[k] = 0.0
-        bad = self._encoder_force(k, obs)
+        bad = self._encoder_force(k, obs, force_N)
         if judged and enc > _ENDSTOP_COUNTS:
             bad = self._encoder_speed(k, v_enc) or bad
         else:
@@ -125,9 +131,9 @@ class ActuatorPlausibility:
             self.v_model[k] = v_enc
             self.v_residual[k] = 0.0
         self.encoder_bad[k] = bad
-        self._seize(k, obs, ctrl, judged)
+        self._seize(k, obs, v_enc, judged, force_N)
 
-    def _encoder_force(self, k: int, obs) -> None:
+    def _encoder_force(self, k: int, obs, force_N: float) -> bool:
         m = obs.maps
         q = obs.theta_br
         if q <= m.q_touch and m.has_mu_free:
@@ -136,7 +142,7 @@ class ActuatorPlausibility:
             self.excess_N[k] = 0.0
             return False
         f_hi = m.actuator_force_model(q, -self.mu_bound)       # eq 8/12 (eq 10 conventional)
-        f = obs.F_a
+        f = m.force_lever * force_N                             # F_a at the pack from the raw reading
         e = f - f_hi - (self.tol_rel * (f if f >= 0.0 else -f) + self.tol_N)
         self.excess_N[k] = e
         return e > 0.0
@@ -173,30 +179,40 @@ class ActuatorPlausibility:
         # stuck encoder look alike there; the force tells them apart on a loaded pack)
         return (r > self.v_residual_max or r < -self.v_residual_max) and v_enc != 0.0
 
-    def _seize(self, k: int, obs, ctrl, judged: bool) -> None:
+    def _seize(self, k: int, obs, v_enc: float, judged: bool, force_N: float) -> None:
         enc = obs.encoder_count
         if not judged:
             self._restart(k, enc, 0.0)
             return
-        f = obs.F_measured
+        f = force_N
         net = self.net_force_N[k]
         d = enc - self.enc_ref[k]
         if d > self.frozen_counts or d < -self.frozen_counts or (enc <= _ENDSTOP_COUNTS and net <= 0.0):
             # (on the retracted end stop only a force pushing off the stop must move the screw)
             # a speed against the unbalance is still to be braked (the actuator turns, and stands
             # still at the turn); a speed along it is taken as 0, which under-predicts the travel
-            v = ctrl.velocity
-            self._restart(k, enc, v if v * net < 0.0 else 0.0)
+            # The speed is the encoder's own over this tick, not the loop's filtered velocity (which
+            # lags, and whose filter is the controller's choice)
+            self._restart(k, enc, v_enc if v_enc * net < 0.0 else 0.0)
             return
         thr = self.net_N + self.net_rel * (f if f >= 0.0 else -f)
+        v_old = self.v_exp[k]
         if net > thr:
-            self.v_exp[k] += (net - thr) * self.inv_m * self.dt
+            v = v_old + (net - thr) * self.inv_m * self.dt
         elif net < -thr:
-            self.v_exp[k] += (net + thr) * self.inv_m * self.dt
+            v = v_old + (net + thr) * self.inv_m * self.dt
         else:
             # within the threshold friction may hold the screw: no speed to expect
-            self.v_exp[k] = 0.0
-        s_k = self.s_exp[k] + self.v_exp[k] * self.dt
+            v = 0.0
+        self.v_exp[k] = v
+        s_k = self.s_exp[k]
+        if v_old * v <= 0.0 and s_k * v < 0.0:
+            # the model screw has come to rest (or turned): the braking travel it made before is
+            # over; the travel the unbalance drives now counts from this turn point, not from the
+            # far side of it (otherwise a command that brakes and then reverses -- the inertia-phase
+            # loops of the robust controller -- delays the detection by the braking travel twice)
+            s_k = 0.0
+        s_k += v * self.dt
         self.s_exp[k] = s_k
         # only travel the unbalance itself drives counts (not a speed still being braked)
         self.seized[k] = (s_k > self.seize_travel_m and net > thr) or (s_k < -self.seize_travel_m and net < -thr)

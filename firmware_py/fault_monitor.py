@@ -21,7 +21,7 @@ Plausibility checks (beyond the range checks):
 
 * force sensor **stuck**: the reading bit-identical for ``stuck_ticks`` ticks (the sensor's
   noise, 0.3 N sigma at 0.2 N resolution, never repeats that long; nominal max streak 5);
-* force sensor **noisy**: the EWMA of |dF| per tick above ``noise_dF_N`` (nominal < 30 N);
+* force sensor **noisy**: the EWMA of |d2F| (second difference per tick) above ``noise_dF_N``;
 * **position/force inconsistency** (force drift or lost encoder pulses): below the touch point
   the cushion carries nothing, so eq 15 with N = 0 (F_s S - F_a K) from encoder and force must
   be ~0; |T| above ``zero_torque_Nm`` there (off the end stop) means encoder and force sensor
@@ -141,6 +141,8 @@ class FaultMonitor:
         self._f_prev = [0.0, 0.0]
         self._f_same = [0, 0]
         self._dF_ewma = [0.0, 0.0]
+        self._d_prev = [0.0, 0.0]        # last tick's dF [N]
+        self.dF_ewma_max = [0.0, 0.0]    # largest EWMA seen (nominal margin, docs/faults.md)
         self._enc_prev = [0, 0]
         self._enc_frozen = [0, 0]
         self._w_ref = 0.0
@@ -243,7 +245,15 @@ class FaultMonitor:
                 self._f_same[k] += 1
         else:
             self._f_same[k] = 0
-        self._dF_ewma[k] += ((d if d >= 0.0 else -d) - self._dF_ewma[k]) * lim.noise_ewma_alpha
+        # the second difference: white sensor noise of sigma gives E|d2F| = 1.95 sigma (|dF|: 1.13
+        # sigma), while the pack's real force -- whose speed is the controller's choice (force
+        # loop gains, the robust controller's command) -- is smooth and nearly cancels in it
+        d2 = d - self._d_prev[k]
+        self._d_prev[k] = d
+        e = self._dF_ewma[k] + ((d2 if d2 >= 0.0 else -d2) - self._dF_ewma[k]) * lim.noise_ewma_alpha
+        self._dF_ewma[k] = e
+        if e > self.dF_ewma_max[k]:
+            self.dF_ewma_max[k] = e
         cnt = self._cnt
         b = self._f_same[k] >= lim.stuck_ticks
         if b or cnt[FAULT_FORCE_STUCK1 + k]:

@@ -59,8 +59,9 @@ class Supervision:
         f.check_clutch(0, self._obs1, a1, ok, st.commanding)
         f.check_clutch(1, self._obs2, a2, ok, st.commanding)
         pl = self.plaus
-        self._plaus_update(0, self._obs1, a1, ok, st.commanding)
-        self._plaus_update(1, self._obs2, a2, ok, st.commanding)
+        # raw force readings: the detection must not depend on whether the part-friction DOB runs
+        self._plaus_update(0, self._obs1, a1, ok, st.commanding, st.f1_meas)
+        self._plaus_update(1, self._obs2, a2, ok, st.commanding, st.f2_meas)
         f.check_actuator_plausibility(0, pl.encoder_bad[0], pl.seized[0], pl.encoder_ticks)
         f.check_actuator_plausibility(1, pl.encoder_bad[1], pl.seized[1], pl.encoder_ticks)
         T_ps = st.T_ps_cmd
