@@ -45,9 +45,10 @@ _ENDSTOP_COUNTS = 30           # near the retracted end stop the screw rests on 
 # mean of the encoder speed residual: the per-tick residual carries the encoder's quantisation
 # (1 count per tick = 3.3 mm/s), a slowed screw a small persistent deficit once the model follows
 # it (a speed-capped screw: ~(F_net / m_eq) x encoder_observer_tau_s, 10-18 mm/s in the
-# conventional inertia phase); averaged over 5 ms, judged at 0.4 x the per-tick limit
+# conventional inertia phase); averaged over 5 ms, judged at 0.3 x the per-tick limit (7.5 mm/s;
+# nominal max of the mean 2.8 mm/s)
 _MEAN_TAU_S = 0.005
-_MEAN_FRACTION = 0.4
+_MEAN_FRACTION = 0.3
 
 
 class ActuatorPlausibility:
