@@ -373,3 +373,91 @@ def test_model_speed_is_capped_where_the_driver_voltage_limit_is_unknown(sign):
         pl.update(0, obs, ctrl, True, True)
     assert abs(pl.v_model[0]) <= cap * (1.0 + 1e-9)
     assert abs(pl.v_residual[0]) < pl.v_residual_max
+
+
+# --- independence of the controller's choices (campaign rows after the robust controller) ---
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_seize_check_judges_the_raw_force_reading_not_the_corrected_one(variant):
+    """The seize check balances the motor force against the force sensor's raw reading, whatever
+    force the observer was fed (the part-friction DOB's correction runs only when the controller
+    asks for it): an unbalance only in the raw reading is a seizure, one only in the observer's
+    force is not."""
+    cal, obs, ctrl, pl = _parts(variant)
+    q = _engaged_q(obs)
+    enc = _count_of(obs, q)
+    f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = f / pl.kF                  # balances the reading f
+    seized_raw = seized_obs = False
+    for _ in range(80):
+        obs.update(enc, f)                          # observer: balanced
+        pl.update(0, obs, ctrl, True, True, f - 400.0)   # raw reading 400 N lower: unbalanced
+        seized_raw = seized_raw or pl.seized[0]
+    _, obs, ctrl, pl = _parts(variant)
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = f / pl.kF
+    for _ in range(80):
+        obs.update(enc, f - 400.0)                  # observer: unbalanced
+        pl.update(0, obs, ctrl, True, True, f)      # raw reading: balanced
+        seized_obs = seized_obs or pl.seized[0]
+    assert seized_raw and not seized_obs
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_seize_travel_counts_from_the_model_screw_turn(variant):
+    """A screw that seizes while moving at +20 mm/s under a -400 N unbalance: a free screw would
+    brake to rest and then move back. The expected travel counts from that turn point, so the
+    seizure is found within one tick of (braking time + the time from rest), not after the braking
+    travel has been run back as well (the conventional inertia-phase row: 20.5 -> 16.5 ms)."""
+    from_rest, _ = _hold(variant, -400.0, 120)
+    cal, obs, ctrl, pl = _parts(variant)
+    q = _engaged_q(obs)
+    enc = _count_of(obs, q)
+    f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = (f - 400.0) / pl.kF
+    for t in range(40):            # moving at +20 mm/s (6 counts per tick), current settled
+        obs.update(enc - 240 + 6 * t, f)
+        pl.update(0, obs, ctrl, True, True)
+    first = -1
+    for t in range(200):
+        obs.update(enc, f)         # encoder stops at once: seized
+        pl.update(0, obs, ctrl, True, True)
+        if pl.seized[0]:
+            first = t
+            break
+    thr = pl.net_N + pl.net_rel * abs(f)
+    v0 = 6 * pl.travel_per_count / TICK
+    t_brake = v0 / ((400.0 - thr) * pl.inv_m) / TICK
+    assert from_rest > 0 and first > from_rest
+    assert first <= t_brake + from_rest + 2, (first, t_brake, from_rest)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_slowed_screw_is_found_by_the_mean_speed_residual(variant):
+    """A screw moving at a steady 10 mm/s while its current says it accelerates at 0.75 m/s^2
+    (a speed-capped, slowed screw): the model follows the encoder (tau 20 ms), so the per-tick
+    residual settles near a x tau = 15 mm/s, below the 25 mm/s limit; its 5 ms mean is above
+    0.3 x 25 mm/s: implausible. The same screw with a current that only overcomes its friction
+    is plausible."""
+    def run(accel):
+        cal, obs, ctrl, pl = _parts(variant)
+        q = _engaged_q(obs)
+        enc = _count_of(obs, q)
+        f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
+        v = 3 * pl.travel_per_count / TICK
+        ctrl.mode = int(ActuatorMode.TORQUE)
+        ctrl.current_cmd_A = (f + pl.fc + pl.c_v * v + accel / pl.inv_m) / pl.kF
+        bad = False
+        r_max = 0.0
+        for t in range(200):
+            obs.update(enc + 3 * t, f)
+            pl.update(0, obs, ctrl, True, True)
+            if t > 40:              # current settled
+                bad = bad or pl.encoder_bad[0]
+                r_max = max(r_max, abs(pl.v_residual[0]))
+        return bad, r_max
+    bad, r_max = run(0.75)
+    assert bad and r_max < 0.025, r_max
+    bad, _ = run(0.0)
+    assert not bad
