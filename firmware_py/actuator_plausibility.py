@@ -42,13 +42,6 @@ from .calibration import FirmwareCalibration
 
 _OPEN = 0                      # ActuatorMode.OPEN: the driver retracts open-loop (current unknown)
 _ENDSTOP_COUNTS = 30           # near the retracted end stop the screw rests on the stop
-# mean of the encoder speed residual: the per-tick residual carries the encoder's quantisation
-# (1 count per tick = 3.3 mm/s), a slowed screw a small persistent deficit once the model follows
-# it (a speed-capped screw: ~(F_net / m_eq) x encoder_observer_tau_s, 10-18 mm/s in the
-# conventional inertia phase); averaged over 5 ms, judged at 0.3 x the per-tick limit (7.5 mm/s;
-# nominal max of the mean 2.8 mm/s)
-_MEAN_TAU_S = 0.005
-_MEAN_FRACTION = 0.3
 
 
 class ActuatorPlausibility:
@@ -74,8 +67,6 @@ class ActuatorPlausibility:
         self.i_alpha = 1.0 - math.exp(-tick_s / a.current_loop_tau_s)
         self.v_residual_max = fd.encoder_speed_residual_m_per_s
         self.v_gain = tick_s / fd.encoder_observer_tau_s
-        self.mean_alpha = tick_s / _MEAN_TAU_S
-        self.v_mean_max = _MEAN_FRACTION * fd.encoder_speed_residual_m_per_s
         self.fc = a.coulomb_friction_N
         self.c_v = a.viscous_friction_Ns_per_m
         # the loops never ask for more than the approach speed; above it (x1.2) the driver's
@@ -90,7 +81,6 @@ class ActuatorPlausibility:
         self.enc_prev = [0, 0]             # encoder count of the last tick
         self.v_model = [0.0, 0.0]          # screw speed from motor current and force [m/s]
         self.v_residual = [0.0, 0.0]       # encoder speed - v_model [m/s]
-        self.v_residual_mean = [0.0, 0.0]  # its 5 ms mean [m/s]
         self.judged = [False, False]       # the current was known this tick (closed-loop command)
         self.have_prev = [False, False]    # enc_prev is from the last tick (valid sensors)
         self.net_force_N = [0.0, 0.0]      # last unbalanced force k_F i - F [N]
@@ -140,7 +130,6 @@ class ActuatorPlausibility:
             # on the end stop (or current unknown) the model restarts from the encoder
             self.v_model[k] = v_enc
             self.v_residual[k] = 0.0
-            self.v_residual_mean[k] = 0.0
         self.encoder_bad[k] = bad
         self._seize(k, obs, v_enc, judged, force_N)
 
@@ -186,13 +175,9 @@ class ActuatorPlausibility:
         r = v_enc - v_new
         self.v_residual[k] = r
         self.v_model[k] = v_new + r * self.v_gain
-        rm = self.v_residual_mean[k] + (r - self.v_residual_mean[k]) * self.mean_alpha
-        self.v_residual_mean[k] = rm
         # an encoder standing still against the model is the seize check's (a stuck screw and a
         # stuck encoder look alike there; the force tells them apart on a loaded pack)
-        lim = self.v_mean_max
-        return ((r > self.v_residual_max or r < -self.v_residual_max or rm > lim or rm < -lim)
-                and v_enc != 0.0)
+        return (r > self.v_residual_max or r < -self.v_residual_max) and v_enc != 0.0
 
     def _seize(self, k: int, obs, v_enc: float, judged: bool, force_N: float) -> None:
         enc = obs.encoder_count

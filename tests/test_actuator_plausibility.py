@@ -432,32 +432,3 @@ def test_seize_travel_counts_from_the_model_screw_turn(variant):
     assert from_rest > 0 and first > from_rest
     assert first <= t_brake + from_rest + 2, (first, t_brake, from_rest)
 
-
-@pytest.mark.parametrize("variant", VARIANTS)
-def test_slowed_screw_is_found_by_the_mean_speed_residual(variant):
-    """A screw moving at a steady 10 mm/s while its current says it accelerates at 0.75 m/s^2
-    (a speed-capped, slowed screw): the model follows the encoder (tau 20 ms), so the per-tick
-    residual settles near a x tau = 15 mm/s, below the 25 mm/s limit; its 5 ms mean is above
-    0.3 x 25 mm/s: implausible. The same screw with a current that only overcomes its friction
-    is plausible."""
-    def run(accel):
-        cal, obs, ctrl, pl = _parts(variant)
-        q = _engaged_q(obs)
-        enc = _count_of(obs, q)
-        f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
-        v = 3 * pl.travel_per_count / TICK
-        ctrl.mode = int(ActuatorMode.TORQUE)
-        ctrl.current_cmd_A = (f + pl.fc + pl.c_v * v + accel / pl.inv_m) / pl.kF
-        bad = False
-        r_max = 0.0
-        for t in range(200):
-            obs.update(enc + 3 * t, f)
-            pl.update(0, obs, ctrl, True, True)
-            if t > 40:              # current settled
-                bad = bad or pl.encoder_bad[0]
-                r_max = max(r_max, abs(pl.v_residual[0]))
-        return bad, r_max
-    bad, r_max = run(0.75)
-    assert bad and r_max < 0.025, r_max
-    bad, _ = run(0.0)
-    assert not bad

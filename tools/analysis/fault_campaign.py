@@ -96,8 +96,7 @@ EXPECTED_VARIANT = {"conventional": {
     ("force_drift", "torque"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
     ("force_drift", "inertia"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
     ("hot_disk", "launch"): (fm.FAULT_PHASE_TIMEOUT, SAFE, 400.0),
-    # the BR-DCT's engaged force loop makes only small moves there; the conventional pack's
-    # inertia-phase command moves the screw: the 5 ms mean of the speed residual sees it (default row)
+    ("actuator_slow", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 40.0),
     **{(c, p): (0, NONE, math.inf) for c in ("clutch_wear", "spring_ageing", "mu_step") for p in PHASES},
     ("hot_disk", "torque"): (0, NONE, math.inf),
     ("hot_disk", "inertia"): (0, NONE, math.inf),
