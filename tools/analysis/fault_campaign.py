@@ -96,7 +96,11 @@ EXPECTED_VARIANT = {"conventional": {
     ("force_drift", "torque"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
     ("force_drift", "inertia"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
     ("hot_disk", "launch"): (fm.FAULT_PHASE_TIMEOUT, SAFE, 400.0),
-    ("actuator_slow", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 40.0),
+    # a slowed screw in the inertia phase: the robust controller's loop keeps it moving at
+    # 10-20 mm/s and the per-tick speed residual stays under its limit; undetected, as before
+    # the actuator plausibility (a 5 ms residual average found it at 6.5 ms but tripped code 32
+    # on bus_delay; docs/faults.md "Campaign after the robust controller")
+    ("actuator_slow", "inertia"): (0, NONE, math.inf),
     **{(c, p): (0, NONE, math.inf) for c in ("clutch_wear", "spring_ageing", "mu_step") for p in PHASES},
     ("hot_disk", "torque"): (0, NONE, math.inf),
     ("hot_disk", "inertia"): (0, NONE, math.inf),
