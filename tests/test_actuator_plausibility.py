@@ -210,6 +210,31 @@ def test_balanced_or_friction_sized_force_never_trips(variant):
     assert first < 0
 
 
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_seize_is_detected_in_the_retract_direction_too(variant):
+    """An actuator seized closed (issue 11 sec 4): the motor pulls back with 400 N more than the
+    pack pushes, the encoder stands still at an engaged position. The expected travel grows
+    negative like the forward case, mirrored: seized within 20 ms and not before 2 ms."""
+    first, pl = _hold(variant, -400.0, 60)
+    assert first > 0
+    assert 0.002 < first * TICK < 0.020, first * TICK
+    assert pl.s_exp[0] < -pl.seize_travel_m
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("sign", (1.0, -1.0))
+def test_force_inside_the_friction_band_builds_no_expected_speed(variant, sign):
+    """Static friction plus the margin holds the screw: a net force inside that band, either
+    direction, leaves the expected speed exactly zero once the current estimate has settled (the
+    travel integrated while it rose from 0 stays far below the seize threshold): no slow drift."""
+    cal = load_calibration(default_calibration_path(variant))
+    thr = cal.fault_detection.seize_net_force_N + cal.actuator.coulomb_friction_N
+    first, pl = _hold(variant, sign * 0.5 * thr, 100)
+    assert first < 0
+    assert pl.v_exp[0] == 0.0
+    assert abs(pl.s_exp[0]) < 0.1 * pl.seize_travel_m
+
+
 def test_moving_encoder_restarts_the_window():
     """An encoder that keeps stepping (3 counts per tick, ~10 mm/s) is a moving actuator, whatever
     the current: never seized."""
@@ -262,7 +287,8 @@ def test_current_command_is_clamped_to_the_driver_limit():
             obs.update(2000, 0.0)
             pl.update(0, obs, ctrl, True, True)
         assert abs(pl.i_est[0]) <= cal.actuator.current_limit_A + 1e-9
-        assert math.isclose(abs(pl.i_est[0]), cal.actuator.current_limit_A, rel_tol=1e-6)
+        # saturated at the limit of the commanded sign (a reversed clamp would seize the wrong way)
+        assert math.isclose(pl.i_est[0], sign * cal.actuator.current_limit_A, rel_tol=1e-6)
 
 
 def test_end_stop_is_not_judged():
