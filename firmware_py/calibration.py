@@ -216,6 +216,10 @@ class ClosedLoopCalibration:
     mu_adapt_factor_max: float
     mu_adapt_min_slip_rad_s: float      # observe only while slipping at least this fast ...
     mu_adapt_min_torque_Nm: float       # ... and carrying at least this torque
+    # lock-up at low mu (issue 11 sec 4): LOCKUP's HOLD clamp grows while the slip stays open
+    lockup_boost_delay_s: float = 0.08  # nominal lock-up time before more clamp is tried
+    lockup_boost_rate_per_s: float = 12.0   # growth of the clamp factor per second of open slip
+    lockup_boost_max: float = 3.0       # factor bound (the force limit bounds it too)
 
 
 @dataclass(frozen=True)
@@ -458,7 +462,9 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.positive("guard_decay_Nm_per_s"), _boolean(s, "mu_adapt_enabled"),
         s.nonnegative("mu_adapt_gain_per_s"), s.nonnegative("mu_adapt_rate_per_s"),
         s.positive("mu_adapt_factor_min", maximum=1.0), s.positive("mu_adapt_factor_max", maximum=5.0),
-        s.positive("mu_adapt_min_slip_rad_s"), s.positive("mu_adapt_min_torque_Nm"))
+        s.positive("mu_adapt_min_slip_rad_s"), s.positive("mu_adapt_min_torque_Nm"),
+        s.nonnegative("lockup_boost_delay_s"), s.nonnegative("lockup_boost_rate_per_s"),
+        s.number("lockup_boost_max", minimum=1.0, maximum=10.0))
     s.finish(ignore=("enabled", "part_friction_dob", "guard_enabled", "mu_adapt_enabled"))
     if closed.mu_adapt_factor_max < 1.0:
         raise s.error("mu_adapt_factor_max", f"must be >= 1 (the calibration itself), got {closed.mu_adapt_factor_max}")

@@ -38,6 +38,8 @@ _PH_FAULT = int(Phase.FAULT_SAFE)
 _PH_INIT = int(Phase.INIT)
 _PH_NEUTRAL = int(Phase.NEUTRAL)
 _PH_LAUNCH = int(Phase.LAUNCH)
+_PH_LOCKUP = int(Phase.LOCKUP)
+_PH_ENGAGED = int(Phase.ENGAGED)
 
 # DBC value tables (generated module), as plain ints for the tick
 PS_MODE_OFF, PS_MODE_TORQUE, PS_MODE_SPEED = int(PsMode.OFF), int(PsMode.TORQUE), int(PsMode.SPEED)
@@ -129,6 +131,12 @@ class Control:
         self._tb = estimation.tb_est              # its filtered PS acceleration (guard, adaptation)
         self._guard_update = self.guard.update
         self._adapt_update = self.mu_adapt.update
+        # lock-up at low mu (issue 11 sec 4): LOCKUP's clamp factor, latched into ENGAGED
+        self._boost_delay = cl.lockup_boost_delay_s
+        self._boost_rate = cl.lockup_boost_rate_per_s
+        self._boost_max = cl.lockup_boost_max
+        self._boost_lock_slip = cl.guard_lock_slip_rad_s
+        self.lockup_boost = 1.0
 
     # ------------------------------------------------------------------ references
     def references(self, st: TickState) -> None:
@@ -235,6 +243,8 @@ class Control:
         phase = pout.phase
         if phase == _PH_INIT or phase == _PH_NEUTRAL or phase == _PH_FAULT:
             self._select_models(st)
+        if phase != _PH_LOCKUP and phase != _PH_ENGAGED:
+            self.lockup_boost = 1.0
         a1 = self.a1
         a2 = self.a2
         on = pout.oncoming
@@ -325,7 +335,28 @@ class Control:
         way (``PackModel.command_hold``: a force target on the ball ramp, the eq-34 inverse on a
         conventional pack)."""
         demand = st.pin.driver_torque_Nm
-        ctrl.maps.command_hold(ctrl, self._hold_margin * (demand if demand > self._hold_min else self._hold_min))
+        t = self._hold_margin * (demand if demand > self._hold_min else self._hold_min)
+        if st.closed_loop:
+            t *= self._lockup_clamp_factor(st, ctrl, pt)
+        ctrl.maps.command_hold(ctrl, t)
+
+    def _lockup_clamp_factor(self, st: TickState, ctrl: ClutchActuatorController, pt: float) -> float:
+        """Lock-up at low mu (issue 11 sec 4): when the facing has less mu than the HOLD clamp
+        assumes (mu_hold), the slip left at LOCKUP entry does not close and LOCKUP would time out
+        (code 2). After ``lockup_boost_delay_s`` of open slip the clamp factor grows at
+        ``lockup_boost_rate_per_s`` while |slip| stays above the "locked" band, up to
+        ``lockup_boost_max``; the pack bounds the force by its full clamp (hold_closed_force_N,
+        PackModel.command_hold) or the travel range. The factor that closed the slip stays in
+        ENGAGED (the same facing still has the same mu) and is reset in every other phase
+        (``actuators``). Only the robust controller (not in the tie-up experiment)."""
+        if st.pout.phase == _PH_LOCKUP and pt > self._boost_delay:
+            pin = st.pin
+            slip = pin.w_ps - (pin.w_c1 if ctrl is self.a1 else pin.w_c2)
+            b = self.lockup_boost
+            if (slip > self._boost_lock_slip or slip < -self._boost_lock_slip) and b < self._boost_max:
+                b += self._boost_rate * self.dt
+                self.lockup_boost = b if b < self._boost_max else self._boost_max
+        return self.lockup_boost
 
     def _cmd_slip_launch(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool,
                          pt: float) -> None:

@@ -332,9 +332,12 @@ class BallRampPackModel(PackModel):
         return torque_estimate_Nm
 
     def command_hold(self, ctrl, torque_Nm):
-        """The force-sensor target of ``hold_force`` (force loop at the calibration rate limit)."""
+        """The force-sensor target of ``hold_force`` (force loop at the calibration rate limit),
+        never above the full clamp ``hold_closed_force_N`` (the lock-up's extra clamp, control.py)."""
         ctrl.set_force_rate_limit(0.0)
-        ctrl.set_force(self.hold_force(torque_Nm))
+        f = self.hold_force(torque_Nm)
+        cap = ctrl.g.hold_closed_force_N
+        ctrl.set_force(f if f < cap else cap)
 
     def command_locked_ramp(self, ctrl, torque_Nm, margin):
         """A locked clutch's eq 15 sees the transmitted torque, not the capacity: ramp the capacity
