@@ -84,7 +84,8 @@ EXPECTED_PHASE = {
     # mu_step at launch: no longer a lock-up timeout. The facing mu rises as the slip falls
     # (plant_sim/friction.py), so the -0.1 step still leaves ~0.30 at lock-up (0.24 with the
     # former rising mu(slip)) and the launch locks in time: warning 45 only, the default row
-    ("hot_disk", "launch"): (None, SAFE, 400.0),
+    # hot_disk at launch: the lock-up adds clamp at low mu (control._lockup_clamp_factor) and
+    # locks up (276 ms) instead of the former LOCKUP_TIMEOUT (code 2): warning 45, the default row
 }
 VARIANTS = ("brdct", "conventional")
 #: the conventional pack's rows that differ from the BR-DCT's (it has no eq 14/15: no mu
@@ -98,7 +99,8 @@ EXPECTED_VARIANT = {"conventional": {
     # 100 N sigma on the loaded on-coming clutch leaves the narrow lever-model band (32) before
     # the noise EWMA (23) trips
     ("force_noise", "torque"): (fm.FAULT_ENC_FORCE2, SAFE, 15.0),
-    ("hot_disk", "launch"): (fm.FAULT_PHASE_TIMEOUT, SAFE, 400.0),
+    # the lock-up's extra clamp closes the slip (152 ms): no code 2 any more, and no eq 14 to warn
+    ("hot_disk", "launch"): (0, NONE, math.inf),
     ("actuator_slow", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 40.0),
     **{(c, p): (0, NONE, math.inf) for c in ("clutch_wear", "spring_ageing", "mu_step") for p in PHASES},
     ("hot_disk", "torque"): (0, NONE, math.inf),
