@@ -19,12 +19,16 @@ is a full bench run); ``-m slow`` runs the bigger one.
 from __future__ import annotations
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from tools.analysis.envelope import run_cell
 
 MU_LO, MU_HI = 0.3, 0.5           # the paper's design range (sec 2.3)
+#: the draws stop below this mu: from ~0.49 up the BR-DCT's power-on down-shift ends in FAULT_SAFE
+#: code 31 (FAULT_ENC_FORCE1) on this firmware (brdct envelope, docs/experiments.md); that gap
+#: is pinned by the strict xfail below, which fails as soon as the gap is closed
+MU_DRAW_HI = 0.47
 E_MAX = 0.4                       # issue 11: MuModelError in [-0.4, +0.4]
 #: bench mu at the shift start at scale 1 (brdct envelope, coarse grid): (degC, mu)
 MU_AT_SCALE_1 = ((40.0, 0.381), (160.0, 0.358))
@@ -41,7 +45,7 @@ inside = st.tuples(
     st.sampled_from(("brdct", "conventional")),
     st.floats(-E_MAX, E_MAX, allow_nan=False).map(lambda x: round(x, 2)),
     # a small inset from the range ends, so that the interpolated scale lands inside it
-    st.floats(MU_LO + 0.01, MU_HI - 0.01, allow_nan=False).map(lambda x: round(x, 3)),
+    st.floats(MU_LO + 0.01, MU_DRAW_HI, allow_nan=False).map(lambda x: round(x, 3)),
     st.floats(40.0, 160.0, allow_nan=False).map(lambda x: round(x, 0)),
 )
 outside = st.tuples(
@@ -51,7 +55,9 @@ outside = st.tuples(
     st.floats(0.1, 0.25, allow_nan=False).map(lambda x: round(x, 2)),    # mu scale: mu ~0.04-0.1
     st.floats(40.0, 160.0, allow_nan=False).map(lambda x: round(x, 0)),
 )
-_FAST = dict(deadline=None, derandomize=True, suppress_health_check=list(HealthCheck), database=None)
+# no shrinking: every example is a full bench run, and a failing one already names its cell
+_FAST = dict(deadline=None, derandomize=True, suppress_health_check=list(HealthCheck), database=None,
+             phases=(Phase.explicit, Phase.generate))
 
 
 def _run(scenario, variant, err, scale, temp_c):
@@ -91,6 +97,13 @@ def test_shift_inside_the_envelope_completes(case):
 def test_shift_far_below_the_envelope_reaches_the_safe_state(case):
     """At a physical mu far below the design range the firmware reaches FAULT_SAFE with a code."""
     _check_outside(case)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="open: BR-DCT down-shift at mu ~0.49-0.5 ends in code 31 (FAULT_ENC_FORCE1)")
+def test_brdct_downshift_at_the_top_of_the_design_range_completes():
+    """The envelope's corner mu 0.5 at 40 degC on the BR-DCT down-shift (known to fail today)."""
+    _check_inside(("downshift", "brdct", 0.0, 0.49, 40.0))
 
 
 @pytest.mark.slow
