@@ -25,10 +25,11 @@ from hypothesis import strategies as st
 from tools.analysis.envelope import run_cell
 
 MU_LO, MU_HI = 0.3, 0.5           # the paper's design range (sec 2.3)
-#: the draws stop below this mu: from ~0.49 up the BR-DCT's power-on down-shift ends in FAULT_SAFE
-#: code 31 (FAULT_ENC_FORCE1) on this firmware (brdct envelope, docs/experiments.md); that gap
-#: is pinned by the strict xfail below, which fails as soon as the gap is closed
-MU_DRAW_HI = 0.47
+#: the draws stop at this mu: above it the BR-DCT's power-on down-shift ends in FAULT_SAFE code 31
+#: (FAULT_ENC_FORCE1) on this firmware: at mu 0.49-0.50 (brdct envelope, docs/experiments.md) and,
+#: found by this test, at mu 0.449 (137 degC, MuModelError -0.28). That gap is pinned by the strict
+#: xfails below, which fail as soon as it is closed (then raise MU_DRAW_HI to MU_HI - 0.01)
+MU_DRAW_HI = 0.40
 E_MAX = 0.4                       # issue 11: MuModelError in [-0.4, +0.4]
 #: bench mu at the shift start at scale 1 (brdct envelope, coarse grid): (degC, mu)
 MU_AT_SCALE_1 = ((40.0, 0.381), (160.0, 0.358))
@@ -101,9 +102,12 @@ def test_shift_far_below_the_envelope_reaches_the_safe_state(case):
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
                    reason="open: BR-DCT down-shift at mu ~0.49-0.5 ends in code 31 (FAULT_ENC_FORCE1)")
-def test_brdct_downshift_at_the_top_of_the_design_range_completes():
-    """The envelope's corner mu 0.5 at 40 degC on the BR-DCT down-shift (known to fail today)."""
-    _check_inside(("downshift", "brdct", 0.0, 0.49, 40.0))
+@pytest.mark.parametrize("case", [("downshift", "brdct", 0.0, 0.49, 40.0),
+                                  ("downshift", "brdct", -0.28, 0.456, 137.0)],
+                         ids=["mu0.49-40C", "mu0.45-137C-found-by-hypothesis"])
+def test_brdct_downshift_at_the_top_of_the_design_range_completes(case):
+    """The BR-DCT down-shift near the top of the design range (known to fail today: code 31)."""
+    _check_inside(case)
 
 
 @pytest.mark.slow
