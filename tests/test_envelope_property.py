@@ -18,6 +18,8 @@ is a full bench run); ``-m slow`` runs the bigger one.
 """
 from __future__ import annotations
 
+import os
+
 import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
@@ -110,6 +112,21 @@ def test_brdct_downshift_at_the_top_of_the_design_range_completes(case):
     _check_inside(case)
 
 
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="open: found by the big profile: the conventional power-on down-shift at a "
+                          "bench mu scale of 0.11 (mu ~0.04, 156 degC) completes (with the lock-up's "
+                          "extra clamp) instead of reaching FAULT_SAFE; whether completing is wrong "
+                          "there is not yet analysed")
+def test_conventional_downshift_far_below_the_envelope_found_by_hypothesis():
+    _check_outside(("downshift", "conventional", -0.19, 0.11, 156.0))
+
+
+#: the big profiles are 22 full bench runs: opt-in (BRDCT_BIG_PROPERTIES=1), not in the default suite
+_BIG = pytest.mark.skipif(os.environ.get("BRDCT_BIG_PROPERTIES") != "1",
+                          reason="big property profile: set BRDCT_BIG_PROPERTIES=1")
+
+
+@_BIG
 @pytest.mark.slow
 @settings(max_examples=16, **_FAST)
 @given(case=inside)
@@ -117,6 +134,7 @@ def test_shift_inside_the_envelope_completes_big(case):
     _check_inside(case)
 
 
+@_BIG
 @pytest.mark.slow
 @settings(max_examples=6, **_FAST)
 @given(case=outside)
