@@ -27,9 +27,11 @@ def test_cells_inside_and_outside_the_envelope(tmp_path):
     # the hot disk reached the plant: the on-coming facing's mu at the shift start is below
     # the cold one's (mu fades with temperature)
     assert 0.2 < ok["mu_phys_shift_start"] < 0.4
-    # conventional pack, mu model +40 % over a 0.7-scaled facing: the eq-34 inverse under-clamps,
-    # lock-up never completes and the phase machine aborts to FAULT_SAFE
-    bad = _cell("upshift-validation", "conventional", 0.4, 0.7, 40.0)
+    # far below the design range (bench mu scaled by 0.2, mu ~0.07): the standstill launch of the
+    # BR-DCT cannot lock up even with the lock-up's extra clamp, and the phase machine aborts to
+    # FAULT_SAFE with a code. (The cell used before, conventional +0.4 over a 0.7-scaled facing,
+    # completes since the robust controller adapts mu and adds lock-up clamp.)
+    bad = _cell("upshift-validation", "brdct", 0.0, 0.2, 40.0)
     assert not bad["completed"] and bad["fault_safe"]
     assert bad["fault_name"] == "FAULT_PHASE_TIMEOUT" and bad["fault_code"] == 2
     assert bad["abort_reason"] == "LOCKUP_TIMEOUT"
