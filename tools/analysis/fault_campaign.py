@@ -98,11 +98,10 @@ EXPECTED_VARIANT = {"conventional": {
     ("force_drift", "inertia"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
     # the lock-up's extra clamp closes the slip (152 ms): no code 2 any more, and no eq 14 to warn
     ("hot_disk", "launch"): (0, NONE, math.inf),
-    # a slowed screw in the inertia phase: the robust controller's loop keeps it moving at
-    # 10-20 mm/s and the per-tick speed residual stays under its limit; undetected, as before
-    # the actuator plausibility (a 5 ms residual average found it at 6.5 ms but tripped code 32
-    # on bus_delay; docs/faults.md "Campaign after the robust controller")
-    ("actuator_slow", "inertia"): (0, NONE, math.inf),
+    # a slowed screw in the inertia phase: the encoder-speed residual (32), 2.5 ms on the merged
+    # firmware (undetected on the robust-controller branch before the lock-up extra clamp,
+    # whose firmer ENGAGED clamp changes the inertia-phase motion; docs/faults.md)
+    ("actuator_slow", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 40.0),
     **{(c, p): (0, NONE, math.inf) for c in ("clutch_wear", "spring_ageing", "mu_step") for p in PHASES},
     ("hot_disk", "torque"): (0, NONE, math.inf),
     ("hot_disk", "inertia"): (0, NONE, math.inf),
