@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from brdct_common.outdir import prepare_output_dir
+from tools.analysis.sweep import _choices   # the same comma-list parser as brdct sweep
 
 ENVELOPE_SCENARIOS = ("upshift-validation", "downshift")
 ENVELOPE_VARIANTS = ("brdct", "conventional")
@@ -317,17 +318,6 @@ def _floats(name: str, lo: float, hi: float):
     return parse
 
 
-def _names(name: str, known):
-    def parse(text: str) -> tuple[str, ...]:
-        xs = tuple(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
-        bad = [x for x in xs if x not in known]
-        if not xs or bad:
-            raise argparse.ArgumentTypeError(f"{name}: unknown {', '.join(map(repr, bad)) or 'empty list'}; "
-                                             f"known: {','.join(known)}")
-        return xs
-    return parse
-
-
 def _jobs(text: str) -> int:
     try:
         n = int(text)
@@ -351,8 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
                     metavar="S,S,..", help="override the grid's bench mu scales")
     ap.add_argument("--disk-temp-c", type=_floats("--disk-temp-c", *DISK_TEMP_RANGE_C), default=None,
                     metavar="T,T,..", help="override the grid's disk start temperatures [degC]")
-    ap.add_argument("--scenarios", type=_names("--scenarios", ENVELOPE_SCENARIOS), default=ENVELOPE_SCENARIOS)
-    ap.add_argument("--variants", type=_names("--variants", ENVELOPE_VARIANTS), default=ENVELOPE_VARIANTS)
+    ap.add_argument("--scenarios", type=_choices("--scenarios", ENVELOPE_SCENARIOS), default=ENVELOPE_SCENARIOS)
+    ap.add_argument("--variants", type=_choices("--variants", ENVELOPE_VARIANTS), default=ENVELOPE_VARIANTS)
     ap.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1),
                     help="local worker processes (default min(2, cpus))")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory (default out/envelope)")
