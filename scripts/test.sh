@@ -18,11 +18,6 @@ run_pytest() {
     return "$rc"
 }
 
-echo "== host tests (everything except the vcan end-to-end test)"
-run_pytest "$PY" -m pytest -m "not vcan" -q
-host_rc=$?
-
-echo "== vcan tests over SocketCAN vcan0 (two-process bench, UDS)"
 # the VM helper lives in shared/ beside the checkout (../shared); BRDCT_VCAN_VM overrides
 VM=${BRDCT_VCAN_VM:-}
 if [ -z "$VM" ]; then
@@ -33,19 +28,36 @@ if [ -z "$VM" ]; then
     done
 fi
 VM=${VM:-../shared/vcan-vm/run}
-vcan_rc=0
-if [ -e /sys/class/net/vcan0 ]; then
-    run_pytest "$PY" -m pytest -m vcan -q -rs tests/test_bench_e2e.py tests/test_uds_vcan.py
-    vcan_rc=$?
-elif [ -f "$VM" ]; then
-    bash "$VM" --setup-only || { echo "test.sh: vcan-vm setup failed" >&2; vcan_rc=1; }
-    if [ "$vcan_rc" -eq 0 ]; then
-        run_pytest bash "$VM" --rw . --timeout 2700 -- "$PY" -m pytest -m vcan -q -rs tests/test_bench_e2e.py tests/test_uds_vcan.py
-        vcan_rc=$?
+
+VCAN_TESTS=(tests/test_bench_e2e.py tests/test_uds_vcan.py)
+vcan_job() {
+    # lockstep over vcan: the VM's single TCG vCPU is slow but the run does not depend on speed
+    if [ -e /sys/class/net/vcan0 ]; then
+        run_pytest "$PY" -m pytest -m vcan -q -rs "${VCAN_TESTS[@]}"
+    elif [ -f "$VM" ]; then
+        bash "$VM" --setup-only || { echo "test.sh: vcan-vm setup failed" >&2; return 1; }
+        run_pytest bash "$VM" --rw . --timeout 2700 -- "$PY" -m pytest -m vcan -q -rs "${VCAN_TESTS[@]}"
+    else
+        echo "test.sh: SKIPPED the vcan end-to-end test: no vcan0 on this host and no vcan-vm at $VM" >&2
+        return 0
     fi
-else
-    echo "test.sh: SKIPPED the vcan end-to-end test: no vcan0 on this host and no vcan-vm at $VM" >&2
-fi
+}
+
+# The vcan job (a one-vCPU VM, ~6 min) runs beside the host suite (mostly one process): on the
+# 2-core CI machine that saves its whole length. Its output is shown after the host suite's.
+vcan_log=$(mktemp "${TMPDIR:-/tmp}/brdct-vcan.XXXXXX")
+trap 'rm -f "$vcan_log"' EXIT
+vcan_job >"$vcan_log" 2>&1 &
+vcan_pid=$!
+
+echo "== host tests (everything except the vcan end-to-end test)"
+run_pytest "$PY" -m pytest -m "not vcan" -q
+host_rc=$?
+
+echo "== vcan tests over SocketCAN vcan0 (two-process bench, UDS), run beside the host tests"
+wait "$vcan_pid"
+vcan_rc=$?
+cat "$vcan_log"
 
 echo "== summary: host tests rc=$host_rc, vcan end-to-end rc=$vcan_rc"
 [ "$host_rc" -eq 0 ] && [ "$vcan_rc" -eq 0 ]

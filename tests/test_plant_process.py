@@ -180,16 +180,25 @@ def test_missing_commands_hold_then_retract():
 
 
 def test_sigterm_ends_plant_cleanly_with_recordings(tmp_path):
-    """SIGTERM mid-run: exit code 130, the CAN log is readable and the summary is written."""
+    """SIGTERM mid-run: exit code 130, the CAN log is readable and the summary is written.
+
+    The signal is sent once a listener on the same bus has received 200 of the plant's frames
+    (an event, not a sleep: on a loaded machine the plant may take seconds to start)."""
     out = tmp_path / "plant"
+    channel = f"sigterm-{os.getpid()}"
+    listener = open_bus("brdct_unix", channel)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "plant_sim", "--bus", "brdct_unix", "--channel",
-                          f"sigterm-{os.getpid()}", "--clock", "realtime", "--scenario", "idle",
+                          channel, "--clock", "realtime", "--scenario", "idle",
                           "--out", str(out), "--quiet"], env=env, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 30
-    while not (out / "can.log").exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    time.sleep(0.5)
+    try:
+        received, deadline = 0, time.monotonic() + 120
+        while received < 200 and time.monotonic() < deadline and p.poll() is None:
+            if listener.recv(timeout=1.0) is not None:
+                received += 1
+    finally:
+        listener.shutdown()
+    assert received >= 200, f"only {received} plant frames seen before the deadline (plant rc {p.poll()})"
     p.send_signal(signal.SIGTERM)
     rc = p.wait(timeout=20)
     assert rc == 130, p.stderr.read()

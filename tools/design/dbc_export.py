@@ -29,7 +29,7 @@ _ATTRIBUTES_LOST = frozenset({"attribute BrdctCycleTimeUs", "attribute BrdctE2E"
                               "attribute BrdctTimeoutUs", "attribute CANFD_BRS", "attribute GenMsgSendType",
                               "attribute BrdctE2EDataId", "attribute BrdctE2EDataIdMode", "attribute BrdctE2EMaxDeltaCounter", "attribute BrdctE2EWindowSize", "attribute BrdctE2EMinOkStateInit", "attribute BrdctE2EMaxErrorStateInit", "attribute BrdctE2EMinOkStateValid", "attribute BrdctE2EMaxErrorStateValid", "attribute BrdctE2EMinOkStateInvalid", "attribute BrdctE2EMaxErrorStateInvalid"})
 DOCUMENTED_LOSSES = {
-    "arxml": _ATTRIBUTES_LOST | {"frame cycle_time", "frame name", "signal comment", "signal factor", "signal max",
+    "arxml": _ATTRIBUTES_LOST | {"frame cycle_time", "frame name", "signal factor", "signal max",
                                  "signal min", "signal receivers", "signal size"},
     "kcd": _ATTRIBUTES_LOST | {"frame is_fd", "signal factor", "signal max"},
     "sym": _ATTRIBUTES_LOST | {"frame is_fd", "frame transmitters", "signal receivers"},
