@@ -22,10 +22,10 @@ Outputs in ``--out``: ``envelope.csv`` (one row per cell), ``envelope.json`` (co
 rows), ``envelope_<temp>C.png`` (heat maps of completion, max jerk, peak negative torque, one
 row of panels per scenario x variant, one file per disk temperature), and the table on stdout.
 
-Why not tools.analysis.sweep.run_tasks: it runs the sweep's own ``run_task`` (a tie-up analysis
-of recorded CSV files per sample) and takes no task function; the envelope needs other figures
-and no recording, so it runs its cells through the same kind of executor (spawned local
-processes) here.
+The cells run through the sweep's local runner (tools.analysis.local_pool.run_local: spawned
+processes, a dead worker becomes a failed cell) with the envelope's own cell function: the
+sweep's ``run_task`` records and analyses a tie-up per sample, the envelope needs other figures
+and no recording.
 """
 from __future__ import annotations
 
@@ -148,8 +148,18 @@ def make_tasks(grid: Grid, scenarios, variants) -> list[dict]:
             for sc in scenarios for v in variants for (e, s, tc) in grid.cells()]
 
 
+def _failed_cell(task: dict, exc: BaseException) -> dict:
+    """The row of a cell whose worker process died (its run never returned)."""
+    row = dict(task)
+    row.update({c: None for c in CSV_COLUMNS if c not in task})
+    row.update(completed=False, fault_safe=False,
+               reason=f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
+    return row
+
+
 def run_tasks(tasks: list[dict], jobs: int, progress=None) -> list[dict]:
     """Rows in task order; ``jobs`` spawned local processes (1: in this process)."""
+    from tools.analysis.local_pool import run_local
     rows: list = [None] * len(tasks)
 
     def done(i, row):
@@ -157,16 +167,7 @@ def run_tasks(tasks: list[dict], jobs: int, progress=None) -> list[dict]:
         if progress is not None:
             progress(sum(r is not None for r in rows), len(tasks), sum(1 for r in rows if r and not r["completed"]))
 
-    if jobs == 1:
-        for i, task in enumerate(tasks):
-            done(i, run_cell(task))
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(run_cell, t): i for i, t in enumerate(tasks)}
-            for fut in as_completed(futures):
-                done(futures[fut], fut.result())
+    run_local(run_cell, tasks, jobs, done, _failed_cell)
     return rows
 
 

@@ -321,21 +321,9 @@ def run_tasks(tasks: list[dict], jobs: int, address: str | None = None, progress
             client.close()
             if lc is not None:
                 lc.close()
-    elif jobs == 1:
-        for i, task in enumerate(tasks):
-            _done(i, {**run_task(task), "worker_retries": 0})
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(run_task, t): i for i, t in enumerate(tasks)}
-            for fut in as_completed(futures):
-                i = futures[fut]
-                try:
-                    row = fut.result()
-                except Exception as exc:  # BrokenProcessPool: a worker process died
-                    row = _failed_row(tasks[i], exc)
-                _done(i, {**row, "worker_retries": 0})
+        from tools.analysis.local_pool import run_local
+        run_local(run_task, tasks, jobs, lambda i, row: _done(i, {**row, "worker_retries": 0}), _failed_row)
     return rows
 
 
