@@ -431,3 +431,90 @@ def test_process_allocation_free():
     assert monitor.lost == 0 and monitor.out_of_order == 0 and monitor.stale == 0
     assert monitor.accepted == 3 * 3 * 3840
     assert monitor.all_valid(indices)
+
+
+def _uds_request_frame():
+    """A UDS request as the tester sends it (ISO-TP single frame, TesterPresent), padded to the
+    DBC length of UDS_REQ_TCU: a message without E2E, supervised by its 1 s timeout only."""
+    msg = DB.get_message_by_name("UDS_REQ_TCU")
+    data = bytes([0x02, 0x3E, 0x00]) + bytes(msg.length - 3)
+    return _frame(msg.frame_id, data)
+
+
+def test_receive_gaps_are_logged_with_message_and_sender():
+    """A gap longer than the message's timeout is logged once, with the message and its DBC
+    sender, for an E2E message (BENCH_SENSORS, 1.5 ms) and for a message without E2E
+    (UDS_REQ_TCU from TESTER, 1 s); gaps within the timeout are not. The state's E2E_SM state
+    is the SM's own for E2E messages; a message without E2E reads NODATA until its first frame,
+    VALID after it."""
+    from brdct_common.e2e_state_machine import SM_NODATA
+    sender, frames = _sensor_sequence()
+    monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
+    uds = monitor.state("UDS_REQ_TCU")
+    assert uds.sm is None and uds.sm_state == SM_NODATA
+    sensors = monitor.state("BENCH_SENSORS")
+    assert sensors.sm_state == sensors.sm.state
+    t = 0.0
+    for k in range(3):
+        assert monitor.process(_frame(sender.frame_id, frames[k]), t) is not None
+        t += 5e-4
+    t += 0.010                                  # 10.5 ms after the last sensor frame
+    assert monitor.process(_frame(sender.frame_id, frames[3]), t) is not None
+    assert monitor.process(_uds_request_frame(), 0.0) is not None
+    assert uds.sm_state == SM_VALID and uds.valid
+    assert monitor.process(_uds_request_frame(), 0.5) is not None     # within its 1 s
+    assert monitor.process(_uds_request_frame(), 3.0) is not None     # a 2.5 s gap
+    summary = monitor.gap_summary()
+    assert summary["count"] == 2 and summary["recorded"] == 2
+    by_message = {g[2]: g for g in summary["gaps"]}
+    assert set(by_message) == {"BENCH_SENSORS", "UDS_REQ_TCU"}
+    assert by_message["BENCH_SENSORS"][3] == "BENCH" and by_message["UDS_REQ_TCU"][3] == "TESTER"
+    assert by_message["BENCH_SENSORS"][1] == pytest.approx(0.0105, abs=1e-9)
+    assert by_message["UDS_REQ_TCU"][1] == pytest.approx(2.5, abs=1e-9)
+    assert "UDS_REQ_TCU" in repr(uds) and "accepted=3" in repr(uds)
+    assert "sm=" in repr(sensors) and "sm=" not in repr(uds)
+
+
+def test_unknown_message_name_and_a_frame_without_data():
+    """Asking for a message the node does not receive names the ones it does; a frame whose
+    data is missing altogether (None, a driver that delivered no payload) is a bad length, and
+    for an E2E message an ERROR for its E2E_SM, never a decoded frame."""
+    monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
+    with pytest.raises(KeyError, match="does not receive 'TCU_STATUS'.*BENCH_SENSORS"):
+        monitor.index("TCU_STATUS")
+    sensors_id = DB.get_message_by_name("BENCH_SENSORS").frame_id
+    empty = can.Message(arbitration_id=sensors_id, is_fd=True, is_extended_id=False)
+    empty.data = None
+    assert monitor.process(empty, 0.0) is None
+    state = monitor.state("BENCH_SENSORS")
+    assert state.bad_length == 1 and monitor.bad_length == 1 and state.accepted == 0
+    assert state.last_status != -1 and not state.valid
+
+
+def test_worst_e2e_state_over_the_messages():
+    """TCU_DIAG.RxE2EState reports the worst E2E_SM state: NODATA before any frame, still
+    NODATA while one E2E message has never come, VALID once every E2E message has come in
+    sequence, and INVALID as soon as one message's E2E_SM has seen nothing but CRC errors."""
+    from brdct_common.e2e_state_machine import SM_INVALID, SM_NODATA
+    bench = Codebook(DB, "BENCH")
+    monitor = RxMonitor(Codebook(DB, "TCU"), "TCU")
+    assert monitor.worst_e2e_state() == SM_NODATA
+    e2e_names = [s.name for s in monitor.states if s.sm is not None]
+    assert e2e_names == ["BENCH_SENSORS", "BENCH_DRIVER_REQUEST", "BENCH_SCENARIO_CTRL", "BENCH_STATUS"]
+    t = 0.0
+    for rounds in range(6):
+        for name in e2e_names[:-1] if rounds < 3 else e2e_names:
+            codec = bench[name]
+            assert monitor.process(_frame(codec.frame_id, bytes(codec.encode().data)), t) is not None
+        t += 5e-4
+        if rounds == 2:
+            assert monitor.worst_e2e_state() == SM_NODATA     # BENCH_STATUS not yet received
+    assert monitor.worst_e2e_state() == SM_VALID
+    codec = bench["BENCH_SENSORS"]
+    for _ in range(20):
+        bad = bytearray(codec.encode().data)
+        bad[-1] ^= 0xFF                                        # a payload byte the CRC covers
+        monitor.process(_frame(codec.frame_id, bad), t)
+        t += 5e-4
+    assert monitor.state("BENCH_SENSORS").crc_error == 20
+    assert monitor.worst_e2e_state() == SM_INVALID
