@@ -64,6 +64,7 @@ class ActuatorPlausibility:
         self.inv_m = 1.0 / a.equivalent_mass_kg
         self.travel_per_count = a.screw_lead_m / cal.encoder.counts_per_rev
         self.seize_travel_m = fd.seize_travel_counts * self.travel_per_count
+        self.v_quantum = self.travel_per_count / tick_s     # one count per tick [m/s]
         self.i_alpha = 1.0 - math.exp(-tick_s / a.current_loop_tau_s)
         self.v_residual_max = fd.encoder_speed_residual_m_per_s
         self.v_gain = tick_s / fd.encoder_observer_tau_s
@@ -193,17 +194,38 @@ class ActuatorPlausibility:
             # still at the turn); a speed along it is taken as 0, which under-predicts the travel
             # The speed is the encoder's own over this tick, not the loop's filtered velocity (which
             # lags, and whose filter is the controller's choice)
-            self._restart(k, enc, v_enc if v_enc * net < 0.0 else 0.0)
+            # One tick's count step d says the screw moved between |d| - 1 and |d| + 1 counts (the
+            # first edge may lie just behind it): the speed that surely was there is the lower
+            # bound, (|d| - 1) counts per tick. A creeping screw (one count every ~20 ticks) shows
+            # a 1-count step, i.e. 3.3 mm/s as a one-tick speed, although it moves at 0.2 mm/s
+            v0 = 0.0
+            if v_enc * net < 0.0:
+                q = self.v_quantum
+                v0 = v_enc - q if v_enc > q else (v_enc + q if v_enc < -q else 0.0)
+            self._restart(k, enc, v0)
             return
         thr = self.net_N + self.net_rel * (f if f >= 0.0 else -f)
         v_old = self.v_exp[k]
-        if net > thr:
-            v = v_old + (net - thr) * self.inv_m * self.dt
-        elif net < -thr:
-            v = v_old + (net + thr) * self.inv_m * self.dt
-        else:
+        a = self.inv_m * self.dt
+        if -thr <= net <= thr:
             # within the threshold friction may hold the screw: no speed to expect
             v = 0.0
+        elif v_old > 0.0:
+            # Coulomb friction (here F_c + margin) opposes the motion, not the force: a moving
+            # model screw is braked by it on top of an opposing force, and friction cannot
+            # reverse it within a tick (a force alternating around the balance -- a current
+            # chattering at 1 kHz -- then only creeps the screw, as it does a real one)
+            v = v_old + (net - thr) * a
+            if v < 0.0:
+                v = 0.0
+        elif v_old < 0.0:
+            v = v_old + (net + thr) * a
+            if v > 0.0:
+                v = 0.0
+        elif net > thr:
+            v = (net - thr) * a
+        else:
+            v = (net + thr) * a
         self.v_exp[k] = v
         s_k = self.s_exp[k]
         if v_old * v <= 0.0 and s_k * v < 0.0:
