@@ -78,6 +78,13 @@ class ActuatorPlausibility:
         self.enc_ref = [0, 0]              # encoder count at the start of the standstill
         self.v_exp = [0.0, 0.0]            # speed the unbalance should have produced [m/s]
         self.s_exp = [0.0, 0.0]            # travel it should have produced [m]
+        self.s_min = [0.0, 0.0]            # lowest / highest s_exp in this standstill window [m]
+        self.s_max = [0.0, 0.0]
+        # tick counter of this tick's sensor frame, set by the caller before ``update`` (-1: every
+        # update is a new sample, as in unit tests); a repeated frame (late or lost frames keep the
+        # last one valid) is no new look at the encoder: the seize check skips it
+        self.sensor_tick = -1
+        self.sample_tick = [-1, -1]        # sensor tick of the seize check's last sample
         self.excess_N = [0.0, 0.0]         # last force residual of the encoder check [N] (> 0: implausible)
         self.enc_prev = [0, 0]             # encoder count of the last tick
         self.v_model = [0.0, 0.0]          # screw speed from motor current and force [m/s]
@@ -181,70 +188,93 @@ class ActuatorPlausibility:
         return (r > self.v_residual_max or r < -self.v_residual_max) and v_enc != 0.0
 
     def _seize(self, k: int, obs, v_enc: float, judged: bool, force_N: float) -> None:
+        """Expected travel of a free screw while the encoder stands still (codes 33/34).
+
+        The model screw obeys m_eq dv/dt = F_net - (F_c + margin + c_v |v|) sgn v, friction
+        against the motion and unable to reverse it within a tick, held by friction while
+        |F_net| <= F_c + margin; it starts at the slowest speed the encoder's last step proves.
+        Its friction exceeds the screw's by the margin, so it brakes harder and drives slower
+        than a healthy screw under the same forces: the range of its path (braking travel
+        included) is a lower bound of the travel the encoder should have seen. Range above
+        ``seize_travel_counts`` with the encoder within ``seize_frozen_counts``: seized."""
         enc = obs.encoder_count
-        if not judged:
+        st = self.sensor_tick
+        gap = False
+        if st >= 0:
+            age = st - self.sample_tick[k]
+            if age == 0 and judged:
+                return                     # the same frame again: no new evidence, window kept
+            self.sample_tick[k] = st
+            # after lost frames the encoder step spans several ticks and the force between is not
+            # known: the window restarts from rest (under-predicts, never over-predicts)
+            gap = age != 1
+        if not judged or gap:
             self._restart(k, enc, 0.0)
             return
         f = force_N
         net = self.net_force_N[k]
+        thr = self.net_N + self.net_rel * (f if f >= 0.0 else -f)
         d = enc - self.enc_ref[k]
         if d > self.frozen_counts or d < -self.frozen_counts or (enc <= _ENDSTOP_COUNTS and net <= 0.0):
             # (on the retracted end stop only a force pushing off the stop must move the screw)
-            # a speed against the unbalance is still to be braked (the actuator turns, and stands
-            # still at the turn); a speed along it is taken as 0, which under-predicts the travel
-            # The speed is the encoder's own over this tick, not the loop's filtered velocity (which
-            # lags, and whose filter is the controller's choice)
-            # One tick's count step d says the screw moved between |d| - 1 and |d| + 1 counts (the
-            # first edge may lie just behind it): the speed that surely was there is the lower
-            # bound, (|d| - 1) counts per tick. A creeping screw (one count every ~20 ticks) shows
-            # a 1-count step, i.e. 3.3 mm/s as a one-tick speed, although it moves at 0.2 mm/s
-            v0 = 0.0
-            if v_enc * net < 0.0:
-                q = self.v_quantum
-                v0 = v_enc - q if v_enc > q else (v_enc + q if v_enc < -q else 0.0)
+            # The encoder moved: a new window starts at the slowest speed its step over this tick
+            # proves. A step of d counts in one tick is a travel between |d| - 1 and |d| + 1 counts
+            # (the first edge may lie just behind the screw), so (|d| - 1) counts per tick is the
+            # surely reached mean speed, and half a tick of the model's own braking brings it to
+            # the end of the tick. A screw creeping at 0.2 mm/s shows 1-count steps, i.e. 3.3 mm/s
+            # as a raw one-tick speed: taken at face value that "speed" seized a creeping screw
+            # (sweep tie-up with a 1 kHz current chatter, docs/faults.md).
+            q = self.v_quantum
+            if v_enc > q:
+                v0 = v_enc - q - (thr + self.c_v * v_enc - net) * self.inv_m * self.dt * 0.5
+                if v0 < 0.0:
+                    v0 = 0.0
+            elif v_enc < -q:
+                v0 = v_enc + q + (thr - self.c_v * v_enc + net) * self.inv_m * self.dt * 0.5
+                if v0 > 0.0 or enc <= _ENDSTOP_COUNTS:
+                    v0 = 0.0               # (the retracted end stop may be what stopped it)
+            else:
+                v0 = 0.0
             self._restart(k, enc, v0)
             return
-        thr = self.net_N + self.net_rel * (f if f >= 0.0 else -f)
         v_old = self.v_exp[k]
         a = self.inv_m * self.dt
-        if -thr <= net <= thr:
-            # within the threshold friction may hold the screw: no speed to expect
-            v = 0.0
-        elif v_old > 0.0:
-            # Coulomb friction (here F_c + margin) opposes the motion, not the force: a moving
-            # model screw is braked by it on top of an opposing force, and friction cannot
-            # reverse it within a tick (a force alternating around the balance -- a current
-            # chattering at 1 kHz -- then only creeps the screw, as it does a real one)
-            v = v_old + (net - thr) * a
+        if v_old > 0.0:
+            # Coulomb friction opposes the motion, not the force: it adds to an opposing force,
+            # and cannot reverse the screw (a force alternating around the balance -- a current
+            # chattering at 1 kHz -- then only creeps the model screw, as it does a real one)
+            v = v_old + (net - thr - self.c_v * v_old) * a
             if v < 0.0:
                 v = 0.0
         elif v_old < 0.0:
-            v = v_old + (net + thr) * a
+            v = v_old + (net + thr - self.c_v * v_old) * a
             if v > 0.0:
                 v = 0.0
         elif net > thr:
             v = (net - thr) * a
-        else:
+        elif net < -thr:
             v = (net + thr) * a
+        else:
+            v = 0.0                        # static friction may hold the screw
         self.v_exp[k] = v
-        s_k = self.s_exp[k]
-        if v_old * v <= 0.0 and s_k * v < 0.0:
-            # the model screw has come to rest (or turned): the braking travel it made before is
-            # over; the travel the unbalance drives now counts from this turn point, not from the
-            # far side of it (otherwise a command that brakes and then reverses -- the inertia-phase
-            # loops of the robust controller -- delays the detection by the braking travel twice)
-            s_k = 0.0
-        s_k += v * self.dt
+        s_k = self.s_exp[k] + v * self.dt
         self.s_exp[k] = s_k
-        # only travel the unbalance itself drives counts (not a speed still being braked)
-        self.seized[k] = (s_k > self.seize_travel_m and net > thr) or (s_k < -self.seize_travel_m and net < -thr)
+        if s_k > self.s_max[k]:
+            self.s_max[k] = s_k
+        elif s_k < self.s_min[k]:
+            self.s_min[k] = s_k
+        # the encoder stayed within +-frozen counts of enc_ref while a free screw would have
+        # covered this range of positions (braking travel is evidence too: it is a lower bound)
+        self.seized[k] = self.s_max[k] - self.s_min[k] > self.seize_travel_m
 
     def _restart(self, k: int, enc: int, v: float) -> None:
-        """The encoder moved: a new standstill window starts at count ``enc`` with the encoder
-        speed ``v`` [m/s] (a reversing actuator stands still for a few ticks at the turn)."""
+        """The encoder moved: a new standstill window starts at count ``enc`` with the model
+        speed ``v`` [m/s] (the slowest the encoder's last step proves)."""
         self.enc_ref[k] = enc
         self.v_exp[k] = v
         self.s_exp[k] = 0.0
+        self.s_min[k] = 0.0
+        self.s_max[k] = 0.0
         self.seized[k] = False
 
 

@@ -59,6 +59,7 @@ class Supervision:
         f.check_clutch(0, self._obs1, a1, ok, st.commanding)
         f.check_clutch(1, self._obs2, a2, ok, st.commanding)
         pl = self.plaus
+        pl.sensor_tick = st.sensor_tick    # the seize check judges new sensor frames only
         # raw force readings: the detection must not depend on whether the part-friction DOB runs
         self._plaus_update(0, self._obs1, a1, ok, st.commanding, st.f1_meas)
         self._plaus_update(1, self._obs2, a2, ok, st.commanding, st.f2_meas)

@@ -250,33 +250,6 @@ def test_open_loop_retract_or_safe_state_is_not_judged(mode, commanding):
     assert first < 0 and pl.i_est[0] == 0.0
 
 
-def test_a_speed_against_the_unbalance_is_braked_first():
-    """An actuator turning (moving at 10 mm/s against a 400 N unbalance when the encoder stops)
-    first has to brake: the detection comes later than from rest, not earlier (no false trip at
-    a reversal)."""
-    from_rest, _ = _hold("brdct", 400.0, 80)
-    cal, obs, ctrl, pl = _parts("brdct")
-    q = _engaged_q(obs)
-    enc = _count_of(obs, q)
-    f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
-    ctrl.mode = int(ActuatorMode.TORQUE)
-    ctrl.current_cmd_A = (f + 400.0) / pl.kF
-    for t in range(12):            # moving at -10 mm/s (6 counts per tick), current settled
-        obs.update(enc + 10 + 6 * (12 - t), f)
-        pl.update(0, obs, ctrl, True, True)
-    ctrl.velocity = -0.01
-    obs.update(enc + 10, f)        # the last encoder step, at speed -10 mm/s
-    pl.update(0, obs, ctrl, True, True)
-    first = -1
-    for t in range(200):
-        obs.update(enc + 10, f)
-        pl.update(0, obs, ctrl, True, True)
-        if pl.seized[0]:
-            first = t
-            break
-    assert first > from_rest
-
-
 def test_current_command_is_clamped_to_the_driver_limit():
     """A command beyond the calibration's current limit is not believed: the estimate saturates."""
     cal, obs, ctrl, pl = _parts("brdct")
@@ -429,32 +402,147 @@ def test_seize_check_judges_the_raw_force_reading_not_the_corrected_one(variant)
     assert seized_raw and not seized_obs
 
 
-@pytest.mark.parametrize("variant", VARIANTS)
-def test_seize_travel_counts_from_the_model_screw_turn(variant):
-    """A screw that seizes while moving at +20 mm/s under a -400 N unbalance: a free screw would
-    brake to rest and then move back. The expected travel counts from that turn point, so the
-    seizure is found within one tick of (braking time + the time from rest), not after the braking
-    travel has been run back as well (the conventional inertia-phase row: 20.5 -> 16.5 ms)."""
-    from_rest, _ = _hold(variant, -400.0, 120)
+# --- seize check against a simulated healthy screw (braking travel, chatter, stale frames) ----
+def _screw_run(variant, net_of_tick, ticks, v0, seize_tick=None, fc_true=None, substeps=20,
+               stale=(), part_friction=0.0):
+    """A screw of the calibration's m_eq with Coulomb friction ``fc_true`` (default the
+    calibration's F_c) and viscous c_v, driven through the driver's first-order current loop by
+    the command that leaves ``net_of_tick(t)`` [N] of unbalance against a constant pack force,
+    integrated in ``substeps`` per tick; the encoder is the floored count of its travel. It moves
+    at ``v0`` [m/s] (steady, friction balanced) for 40 ticks before t = 0; from ``seize_tick`` on
+    it is frozen. Ticks in ``stale`` repeat the last sensor frame (same sensor tick and values).
+    The force sensor reads the pack force times 1 + part_friction tanh(v / 0.1 mm/s) (the bench's
+    part-friction error). Returns (first seized tick >= 0 or -1, travel [counts] over t >= 0, pl)."""
     cal, obs, ctrl, pl = _parts(variant)
+    a = cal.actuator
+    fc = a.coulomb_friction_N if fc_true is None else fc_true
+    c_v = a.viscous_friction_Ns_per_m
+    q = _engaged_q(obs)
+    f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
+    tpc = pl.travel_per_count
+    x = _count_of(obs, q) * tpc + 0.37 * tpc
+    v = v0
+    h = TICK / substeps
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    cruise = (f + (fc + c_v * v0 if v0 > 0 else -fc + c_v * v0 if v0 < 0 else 0.0)) / pl.kF
+    i = cruise
+    first = -1
+    x_start = None
+    sensor_tick = 0
+    enc = math.floor(x / tpc)
+    for t in range(-40, ticks):
+        cmd = cruise if t < 0 else (f + net_of_tick(t)) / pl.kF
+        for _ in range(substeps):
+            i += (cmd - i) * (h / a.current_loop_tau_s)
+            if seize_tick is not None and t >= seize_tick:
+                v = 0.0
+                continue
+            net = pl.kF * i - f
+            if v == 0.0 and -fc <= net <= fc:
+                continue
+            if v > 0.0 or (v == 0.0 and net > 0.0):
+                net -= fc + c_v * v
+            else:
+                net += fc - c_v * v
+            v_new = v + h * net * pl.inv_m
+            v = 0.0 if v * v_new < 0.0 else v_new
+            x += h * v
+        if t == 0:
+            x_start = x
+        ctrl.current_cmd_A = cmd
+        if t not in stale:
+            sensor_tick += 1
+            enc = math.floor(x / tpc)
+            f_meas = f * (1.0 + part_friction * math.tanh(v / 1.0e-4))
+        pl.sensor_tick = sensor_tick
+        obs.update(enc, f_meas)
+        pl.update(0, obs, ctrl, True, True)
+        if t >= 0 and pl.seized[0] and first < 0:
+            first = t
+    return first, (x - x_start) / tpc, pl
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("sign", (1.0, -1.0))
+@pytest.mark.parametrize("fc_scale", (0.0, 1.0, 5.0))
+def test_a_healthy_reversal_never_trips(variant, sign, fc_scale):
+    """A healthy screw moving at 20 mm/s when the loop commands a 400 N unbalance against the
+    motion brakes (~50 counts), stands still for a few ticks at its turn and moves back. The
+    check's model screw starts at the slowest speed the encoder proves and brakes harder (its
+    friction is F_c + margin): it never predicts more travel than the screw makes, for any true
+    friction up to F_c + margin (5 F_c = 40 N < 40 N + 8 % |F| + F_c). Never seized."""
+    first, travel, _ = _screw_run(variant, lambda t: -sign * 400.0, 200, sign * 0.02,
+                                  fc_true=fc_scale * load_calibration(default_calibration_path(variant)).actuator.coulomb_friction_N)
+    assert first < 0
+    assert sign * travel < -20.0       # it did turn and move back (the reversal happened)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("sign", (1.0, -1.0))
+def test_a_screw_seized_at_speed_is_found_while_a_free_one_would_still_brake(variant, sign):
+    """The same reversal with the screw frozen at t = 0 (moving at 20 mm/s, 6 counts per tick):
+    a free screw would brake through ~50 counts, so the seizure is evidence during the braking
+    already -- found when the model's braking travel from the proven speed (5 counts per tick,
+    decelerating at (400 N + F_c + margin) / m_eq) passes 20 counts, well before the travel from
+    rest that the unbalance alone drives would (the old check waited for that)."""
+    from_rest, _ = _hold(variant, -sign * 400.0, 120)
+    first, travel, pl = _screw_run(variant, lambda t: -sign * 400.0, 120, sign * 0.02, seize_tick=0)
+    assert travel == 0.0
+    _, obs, _, _ = _parts(variant)
+    f = obs.maps.actuator_force_model(_engaged_q(obs), 0.0) / obs.maps.force_lever
+    # the model screw covers 20 counts by t with v_lb t - dec t^2 / 2 = 20 counts
+    v_lb = 5 * pl.travel_per_count / TICK
+    dec = (400.0 + pl.net_N + pl.net_rel * f) * pl.inv_m
+    s20 = pl.seize_travel_m
+    t20 = (v_lb - math.sqrt(v_lb * v_lb - 2.0 * dec * s20)) / dec
+    assert 0 < first <= t20 / TICK + 2, (first, t20 / TICK)
+    assert first < from_rest
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_a_current_chattering_around_the_balance_creeps_the_screw_without_a_trip(variant):
+    """The sweep's tie-up false positive (docs/faults.md): the force loop's current chatters at
+    1 kHz, leaving +-190 N of unbalance on alternate ticks around the balance. A healthy screw only
+    creeps forward (~0.2 mm/s, one encoder count every ~20 ticks). One count in one tick proves
+    no speed at all (the travel may be just past an edge), so each window starts from rest, and
+    the model's friction opposes its own motion: it creeps too. Never seized over 1 s."""
+    first, travel, _ = _screw_run(variant, lambda t: 205.0 if t % 2 else -190.0, 2000, 0.0)
+    assert travel > 10.0               # it crept (the scenario is the creeping one)
+    assert travel < 2000 / 2.0         # ... slowly: below one count per two ticks
+    assert first < 0
+
+
+def test_a_one_count_step_proves_no_speed():
+    """An encoder window ends with a 1-count step in one tick while a 150 N unbalance pulls the
+    other way (the sweep's tie-up: the screw creeps forward through a chattering current). The
+    new window's model speed is 0 -- the screw may have moved anything between 0 and 2 counts in
+    that tick -- not the 3.3 mm/s of one count per tick (which the old check then ran through 20
+    counts of expected braking travel: code 34 on a healthy screw). A 4-count step proves at least
+    3 counts per tick, less half a tick of braking."""
+    cal, obs, ctrl, pl = _parts("brdct")
     q = _engaged_q(obs)
     enc = _count_of(obs, q)
     f = obs.maps.actuator_force_model(q, 0.0) / obs.maps.force_lever
     ctrl.mode = int(ActuatorMode.TORQUE)
-    ctrl.current_cmd_A = (f - 400.0) / pl.kF
-    for t in range(40):            # moving at +20 mm/s (6 counts per tick), current settled
-        obs.update(enc - 240 + 6 * t, f)
+    ctrl.current_cmd_A = (f - 150.0) / pl.kF
+    for c in [enc] * 10 + [enc + 1, enc + 2, enc + 3]:    # the last tick step is 1 count
+        obs.update(c, f)
         pl.update(0, obs, ctrl, True, True)
-    first = -1
-    for t in range(200):
-        obs.update(enc, f)         # encoder stops at once: seized
-        pl.update(0, obs, ctrl, True, True)
-        if pl.seized[0]:
-            first = t
-            break
-    thr = pl.net_N + pl.net_rel * abs(f)
-    v0 = 6 * pl.travel_per_count / TICK
-    t_brake = v0 / ((400.0 - thr) * pl.inv_m) / TICK
-    assert from_rest > 0 and first > from_rest
-    assert first <= t_brake + from_rest + 2, (first, t_brake, from_rest)
+    assert pl.net_force_N[0] < -(pl.net_N + pl.net_rel * f)      # the unbalance opposes the step
+    assert pl.enc_ref[0] == enc + 3 and pl.v_exp[0] == 0.0
+    obs.update(enc + 7, f)
+    pl.update(0, obs, ctrl, True, True)
+    v3 = 3 * pl.travel_per_count / TICK
+    assert 0.9 * v3 < pl.v_exp[0] <= v3
 
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_a_repeated_sensor_frame_is_no_new_evidence(variant):
+    """Late or lost frames keep the last sensor frame valid: the encoder count repeats although a
+    screw moving at 95 mm/s (28 counts per tick) moved on. A repeated frame (same sensor tick) is
+    skipped, and the window after a gap restarts from rest: no trip over 6 repeated ticks. The
+    same screw really frozen (new frames, encoder still) is found within 2 ticks."""
+    first, _, _ = _screw_run(variant, lambda t: 0.0, 60, 0.095, stale=range(10, 16))
+    assert first < 0
+    first, _, _ = _screw_run(variant, lambda t: 0.0, 60, 0.095, seize_tick=10)
+    assert 10 <= first <= 12
