@@ -20,17 +20,20 @@ debounced and latched by the fault monitor (codes 31/32 and 33/34, docs/faults.m
   lost counts already move the bound by hundreds of N: the check needs no long debounce.
 * **Seized actuator (codes 33/34).** While the actuator is under closed-loop current control,
   the motor force k_F i (i: the commanded current through the driver's first-order current
-  loop, ``current_loop_tau_s``) minus the measured output force is the force that accelerates
-  the screw (m_eq). If that unbalance exceeds the static friction plus a margin
-  (``seize_net_force_rel`` |F| + ``seize_net_force_N``, for k_F and current-loop model errors),
-  the screw must move: the expected travel s = double integral of (F_net -+ (F_c + margin)) / m_eq
-  from the last encoder step, starting with the encoder speed there if it points against the
-  unbalance (a reversing actuator stands still for a few ticks at its turn), else from rest (which
-  under-predicts the travel), is accumulated while the encoder stands still (moved at most
-  ``seize_frozen_counts``); |s| above ``seize_travel_counts`` means seized. A moving encoder
-  restarts the integral. This does not need the loop's position error
-  or a saturated current, so it works in every phase and in the force/torque loops of an engaged
-  clutch, where a stiff pack legitimately holds the encoder still -- but then with balanced forces.
+  loop, ``current_loop_tau_s``) minus the measured output force is the unbalance F_net on the
+  screw (m_eq). A model screw is driven by it from the last encoder step: m_eq dv/dt = F_net -
+  (F_c + margin + c_v |v|) sgn v (margin ``seize_net_force_rel`` |F| + ``seize_net_force_N``, for
+  k_F and current-loop model errors), friction against its motion, unable to reverse it within
+  a tick, holding it at rest while |F_net| <= F_c + margin. It starts at the slowest speed the
+  last one-tick count step d proves, (|d| - 1) counts per tick less half a tick of braking (one
+  count in one tick proves no speed). More friction than any healthy screw has and a lower start
+  speed make its path a lower bound of a free screw's, braking travel included: if the range of
+  its path exceeds ``seize_travel_counts`` while the encoder moved at most
+  ``seize_frozen_counts``, the screw is seized. A moving encoder restarts the window; a repeated
+  sensor frame (``sensor_tick`` unchanged) is no new look and is skipped, and after lost frames
+  the window restarts from rest. This needs neither the loop's position error nor a saturated
+  current, so it works in every phase and in the force/torque loops of an engaged clutch, where
+  a stiff pack legitimately holds the encoder still -- but then with balanced forces.
 
 Per-tick code is allocation-free: floats, ints and two-element lists made at start-up.
 """
