@@ -506,7 +506,9 @@ def test_a_current_chattering_around_the_balance_creeps_the_screw_without_a_trip
     creeps forward (~0.2 mm/s, one encoder count every ~20 ticks). One count in one tick proves
     no speed at all (the travel may be just past an edge), so each window starts from rest, and
     the model's friction opposes its own motion: it creeps too. Never seized over 1 s."""
-    first, travel, _ = _screw_run(variant, lambda t: 205.0 if t % 2 else -190.0, 2000, 0.0)
+    # the sweep run's force sensor has 3.3 % part friction: its reading follows the creep
+    first, travel, _ = _screw_run(variant, lambda t: 205.0 if t % 2 else -190.0, 2000, 0.0,
+                                  part_friction=0.033)
     assert travel > 10.0               # it crept (the scenario is the creeping one)
     assert travel < 2000 / 2.0         # ... slowly: below one count per two ticks
     assert first < 0
