@@ -14,17 +14,13 @@ over brdct_unix on the second channel (tests/_xcp_master.py says how pyxcp is co
   (force-loop gain) during the run takes effect at one tick boundary, seen in the DAQ and in the
   firmware's signals, which equal those of a run without XCP up to that boundary and differ
   after it; an out-of-limit write during the run is refused and changes nothing.
+
+No wait here can block: the bench runs in a daemon thread joined with a timeout, the DAQ waits
+end when the run ends, the master's bus is closed before the bench is joined (a firmware in
+lockstep waits up to 1 s per DAQ frame for a reader that stopped reading), and pyxcp requests
+time out (tests/_xcp_master.py).
 """
 from __future__ import annotations
-
-import os as _os
-import pytest as _pytest
-
-# Both pyxcp-master tests passed in their own runs, but one full-suite run on the loaded host hung
-# at the end of the suite in the XCP tests (not diagnosed). Until that is understood they are
-# opt-in, so a hang cannot block CI: BRDCT_XCP_TESTS=1 runs them.
-pytestmark = _pytest.mark.skipif(_os.environ.get("BRDCT_XCP_TESTS") != "1",
-                                 reason="pyxcp master tests are opt-in (BRDCT_XCP_TESTS=1): a hang seen once, undiagnosed")
 
 import csv
 import json
@@ -43,6 +39,7 @@ from brdct_common.transport import open_bus, second_channel
 from firmware_py.calibration import default_calibration_path, load_calibration
 from firmware_py.diagnostics.security import development_key
 from firmware_py.xcp.registry import by_name
+from firmware_py.xcp.slave import XcpSlave
 from tools.run.launcher import resolve_bus, run_bench
 
 from _xcp_master import DaqCollector, connect, error_code, xcp_master
@@ -102,7 +99,7 @@ def test_protocol_security_and_write_limits(tmp_path):
     m = xcp_master(xbus, key_function=_key)
     try:
         with m:
-            res = connect(m)
+            res = connect(m, alive=lambda: proc.poll() is None)
             assert res.maxCto == 8 and res.maxDto == 8
             assert res.resource.calpag and res.resource.daq
             assert m.getStatus().resourceProtectionStatus.calpag          # locked after CONNECT
@@ -138,14 +135,14 @@ def test_protocol_security_and_write_limits(tmp_path):
             # wrong keys: ERR_ACCESS_LOCKED and disconnected; the third locks the seed out
             m.disconnect()
             for attempt in range(3):
-                connect(m)
+                connect(m, alive=lambda: proc.poll() is None)
                 seed = m.getSeed(0, 0x01)
                 assert seed.length == 4
                 wrong = [b ^ 0xFF for b in _key(1, bytes(seed.seed))]
                 assert _refused(m.unlock, 4, wrong) == "ERR_ACCESS_LOCKED"
                 with pytest.raises(XcpTimeoutError):                   # disconnected: no answer
                     m.getStatus()
-            connect(m)
+            connect(m, alive=lambda: proc.poll() is None)
             assert _refused(m.getSeed, 0, 0x01) == "ERR_RESOURCE_TEMPORARY_NOT_ACCESSIBLE"
             assert _refused(_write, m, "force_kp", 1.0) == "ERR_ACCESS_LOCKED"
             assert _upload(m, "force_kp_in_effect") == 2.0
@@ -156,6 +153,55 @@ def test_protocol_security_and_write_limits(tmp_path):
     summary = json.loads((tmp_path / "fw" / "xcp_summary.json").read_text())
     assert summary["wrong_keys"] == 3 and summary["lockouts"] == 1
     assert summary["refused_writes"] == 3 and summary["cal_swaps"] == 1
+
+
+def test_connect_after_timeouts_pairs_each_answer_with_its_request():
+    """CONNECTs that time out while the slave does not serve (a lockstep firmware before the
+    plant's first tick, a firmware still starting) are answered late, in one burst; pyxcp takes
+    answers in arrival order, so without re-pairing every later command would read its
+    predecessor's answer. In-process slave of a real firmware process on a virtual bus; it
+    serves only after the third CONNECT timed out (an event: the master's timeout callback)."""
+    from tools.run.inprocess import InProcessBench
+    bench = InProcessBench("upshift-validation")
+    channel = f"xcp-resync-{id(bench)}"
+    slave = XcpSlave(bench.fw, open_bus("virtual", channel, fd=False))
+    mbus = open_bus("virtual", channel, fd=False)
+    serving, stop = threading.Event(), threading.Event()
+    timeouts = []
+
+    def alive():                     # called by connect() after each CONNECT timeout
+        timeouts.append(1)
+        if len(timeouts) == 3:
+            serving.set()
+        return True
+
+    # the slave's idle work takes one command per call; this thread calls it as the firmware's loop would
+    def loop():
+        if not serving.wait(60.0):
+            return
+        while not stop.is_set():
+            slave.service()
+            stop.wait(0.001)
+    server = threading.Thread(target=loop, daemon=True)
+    server.start()
+    m = xcp_master(mbus, timeout_s=2.0, key_function=_key)
+    cal = load_calibration(default_calibration_path("brdct"))
+    try:
+        with m:
+            connect(m, attempt_timeout_s=0.2, alive=alive)
+            assert len(timeouts) >= 3                  # so 3 CONNECT answers come late
+            status = m.getStatus()
+            assert status.resourceProtectionStatus.calpag and not status.sessionStatus.daqRunning
+            assert _upload(m, "force_kp") == pytest.approx(cal.control.force_kp)
+            assert m.getSeed(0, 0x01).length == 4
+            m.disconnect()
+    finally:
+        stop.set()
+        server.join(10.0)
+        mbus.shutdown()
+        slave.close()
+        bench.close()
+    assert not server.is_alive()
 
 
 # DAQ layout: (list, event, ODTs of measurement names); ODT 0 of each list carries the timestamp
@@ -223,35 +269,72 @@ def _log(path):
         return list(csv.DictReader(fh))
 
 
+BENCH_TIMEOUT_S = 900.0               # one lockstep bench run, wall time (a loaded host: minutes)
+
+
+def _bench_thread(out, collector=None, **kw):
+    """run_bench in a daemon thread (a run that never returns cannot keep the test process
+    alive); ``collector.end_of_source()`` when it returns, so DAQ waits end with the run."""
+    result = {}
+
+    def run():
+        try:
+            result.update(run_bench("launch-forward", out, quiet=True, timeout_s=BENCH_TIMEOUT_S, **kw))
+        except BaseException as exc:  # noqa: BLE001 - reported by the test
+            result["exception"] = repr(exc)
+        finally:
+            if collector is not None:
+                collector.end_of_source()
+
+    thread = threading.Thread(target=run, name=f"bench-{out.name}", daemon=True)
+    thread.start()
+    return thread, result
+
+
+def _join(thread, result):
+    thread.join(BENCH_TIMEOUT_S + 120.0)
+    assert not thread.is_alive(), f"the bench run {thread.name} did not return within {BENCH_TIMEOUT_S + 120:.0f} s"
+    assert "exception" not in result, f"the bench run {thread.name} raised {result['exception']}"
+    return result
+
+
+def _wait_samples(collector, n, what):
+    got = collector.wait_count(0, n, BENCH_TIMEOUT_S)
+    assert got >= n, (f"{what}: {got} of {n} samples of DAQ list 0 when "
+                      + ("the bench run ended" if collector.source_ended else f"{BENCH_TIMEOUT_S:.0f} s had passed"))
+
+
 @pytest.mark.slow
 def test_daq_two_seconds_and_live_calibration_against_firmware_log(tmp_path):
     plant = ["--max-seconds", "3.5"]
-    run_bench("launch-forward", tmp_path / "ref", bus="brdct_unix", quiet=True, timeout_s=900, extra_plant=plant)
+    _join(*_bench_thread(tmp_path / "ref", bus="brdct_unix", extra_plant=plant))
     iface, ch = resolve_bus("brdct_unix", None)
     xbus = open_bus(iface, second_channel(iface, ch), fd=False)
     collector = DaqCollector()
     m = xcp_master(xbus, policy=collector, key_function=_key, timeout_s=5.0)
-    result = {}
-    bench = threading.Thread(target=lambda: result.update(run_bench(
-        "launch-forward", tmp_path / "xcp", bus=iface, channel=ch, quiet=True, timeout_s=900,
-        extra_plant=plant, extra_firmware=["--xcp"])))
-    bench.start()
+    bench, result = _bench_thread(tmp_path / "xcp", collector, bus=iface, channel=ch, extra_plant=plant,
+                                  extra_firmware=["--xcp"])
     try:
         with m:
-            connect(m)
+            connect(m, alive=bench.is_alive)
             pids = _configure_daq(m)
-            assert collector.wait(lambda fr: _list0_count(fr) >= DAQ_TICKS // 2, 600)
+            _wait_samples(collector, DAQ_TICKS // 2, "before the calibration writes")
             # mid-run: a locked write and an out-of-limit write are refused, then the gain is set
             assert _refused(_write, m, "force_kp", 0.3) == "ERR_ACCESS_LOCKED"
             m.cond_unlock("CALPAG")
             assert _refused(_write, m, "force_kp", 10.0) == "ERR_OUT_OF_RANGE"
             _write(m, "force_kp", 0.3)
-            assert collector.wait(lambda fr: _list0_count(fr) >= DAQ_TICKS + 1, 600)
-            m.startStopSynch(0)
-            m.disconnect()
+            _wait_samples(collector, DAQ_TICKS + 1, "after the calibration write")
+            # a polite end, not a check: the firmware may have exited since (its run is over)
+            try:
+                m.startStopSynch(0)
+                m.disconnect()
+            except XcpTimeoutError:
+                pass
     finally:
-        bench.join(900)
+        # before the join: a bus nobody reads would hold the firmware's DAQ sends (lockstep)
         xbus.shutdown()
+        _join(bench, result)
     assert result, "the bench run did not finish"
     with collector.cond:
         frames = list(collector.frames)
