@@ -116,6 +116,21 @@ def test_wrong_keys_counted_delayed_locked_out():
     assert g.seed(1) == b"\0\0\0\0"                   # unlocked: the all-zero seed
 
 
+def test_pending_level_names_the_outstanding_seed():
+    """The public query XCP's UNLOCK uses (it names no resource): the level of the seed that
+    awaits its key, None before any seed and once the key was checked, right or wrong."""
+    g = SecurityGate(SecurityConfig(max_attempts=3, lockout_s=10.0), clock=FakeClock(),
+                     random_bytes=lambda n: b"\x01\x02\x03\x04")
+    assert g.pending_level is None
+    seed = g.seed(2)
+    assert g.pending_level == 2
+    assert g.check_key(development_key(seed, 1), 1) == KEY_SEQUENCE and g.pending_level == 2  # other level
+    assert g.check_key(b"\0\0\0\0", 2) == KEY_INVALID and g.pending_level is None
+    seed = g.seed(1)
+    assert g.check_key(development_key(seed, g.pending_level), g.pending_level) == KEY_OK
+    assert g.pending_level is None and g.unlocked
+
+
 def test_development_key_documented_value():
     # docs/diagnostics.md: key[i] = ((seed[i] XOR "BRDC"[i]) + level) mod 256
     assert development_key(bytes.fromhex("00ff1020"), 1) == bytes.fromhex("43ae5564")

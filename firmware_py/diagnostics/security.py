@@ -114,6 +114,12 @@ class SecurityGate:
     def delay_active(self) -> bool:
         return self.clock() < self._locked_until
 
+    @property
+    def pending_level(self) -> int | None:
+        """The level (UDS) or resource (XCP) the outstanding seed was given for; None when no
+        seed awaits its key (none asked, or already answered)."""
+        return self._level if self._seed is not None else None
+
     def seed(self, level: int) -> bytes | None:
         """A new seed (all zeros when already unlocked, ISO 14229-1); None while delayed."""
         if self.delay_active():
@@ -126,7 +132,7 @@ class SecurityGate:
         self._seed, self._level = s, level
         return s
 
-    def check_key(self, key: bytes, level: int) -> int:
+    def check_key(self, key: bytes, level: int | None) -> int:
         if self.delay_active():
             return KEY_DELAY
         if self._seed is None or level != self._level:

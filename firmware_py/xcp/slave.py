@@ -266,8 +266,9 @@ class XcpSlave:
         key = bytes(req[2:2 + n])
         if len(key) != n:
             raise XcpError(ERR_CMD_SYNTAX)
-        level = self.security._level
-        result = self.security.check_key(key, level)
+        # UNLOCK names no resource: the key answers the seed of the last GET_SEED (None: no
+        # seed outstanding, check_key answers KEY_SEQUENCE)
+        result = self.security.check_key(key, self.security.pending_level)
         if result == KEY_OK:
             return bytes((0xFF, self._protection()))
         if result == KEY_SEQUENCE:
