@@ -195,6 +195,14 @@ class MuAdaptation:
         self.restore_models()
         return True
 
+    def load_document(self, doc, source: str) -> None:
+        """Take the factors of an adaptation document (the form ``document`` returns and the file
+        holds), validated as ``load`` validates a file (ValueError naming ``source``): the UDS
+        soft reset carries the factors learned so far across the rebuild of the application."""
+        self.k1, self.k2 = self._validate(doc, source)
+        self.loaded_from = source
+        self.restore_models()
+
     def _validate(self, doc, source: str) -> tuple[float, float]:
         if not isinstance(doc, dict):
             raise ValueError(f"{source}: top level must be a JSON object")

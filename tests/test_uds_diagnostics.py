@@ -20,6 +20,7 @@ from udsoncan.services import DiagnosticSessionControl
 
 from firmware_py.diagnostics.dtc_store import CONFIRMED, TEST_FAILED, dtc_of
 from firmware_py.fault_monitor import FAULT_FORCE1
+from firmware_py.mu_adaptation import SCHEMA as MU_SCHEMA
 from firmware_py.phases import Phase
 from tools.cli.diag import DIDS, decode_did
 from tools.run.launcher import run_bench
@@ -131,6 +132,27 @@ def _wait_phase(client, phase, tries=400):
         if _read(client, "phase")["phase"] == phase:
             return
     pytest.fail(f"the firmware never reached {Phase(phase).name}")
+
+
+def test_soft_reset_keeps_the_learned_mu_factors(tmp_path):
+    """The mu factors learned so far survive ECUReset softReset (DID 0xF1B2 reads the same
+    before and after; before the fix the rebuild from the start-up calibration put them back to
+    1). They were learned by an earlier run and saved by its shut-down: the firmware loads them
+    at start-up from --adaptation-file, the path a learned value takes into a run. The tick
+    counter shows that the reset took place."""
+    k = (1.125, 0.875)                                 # inside the calibration bounds 0.5..2, exact in float32
+    adaptation = tmp_path / "mu_adaptation.json"
+    adaptation.write_text(json.dumps({"schema": MU_SCHEMA, "variant": "brdct", "mu_factor": list(k),
+                                      "observed_slip_s": [3.0, 2.0]}))
+    with firmware_with_tester(tmp_path / "fw", extra=["--adaptation-file", str(adaptation)]) as (client, _):
+        assert tuple(_read(client, "mu-factor").values()) == k
+        _wait_phase(client, Phase.FAULT_SAFE)
+        client.change_session(EXTENDED)
+        client.unlock_security_access(1)
+        ticks_before = _read(client, "deadline")["ticks"]
+        assert raw_request(client, b"\x11\x03") == b"\x51\x03"
+        assert _read(client, "deadline")["ticks"] < ticks_before
+        assert tuple(_read(client, "mu-factor").values()) == k
 
 
 def test_soft_reset_reinitialises_only_in_neutral_or_fault_safe(tmp_path):

@@ -54,6 +54,7 @@ DID_SOFTWARE_VERSION = 0xF195
 DID_CALIBRATION_HASH = 0xF1A0
 DID_TOUCH_POINTS = 0xF1B0
 DID_MU = 0xF1B1
+DID_MU_FACTOR = 0xF1B2
 DID_PHASE = 0xF1C0
 DID_GEAR = 0xF1C1
 DID_DEADLINE = 0xF1D0
@@ -138,10 +139,18 @@ class UdsServer:
 
     def _soft_reset(self) -> None:
         """ECUReset softReset: the application's state re-initialised from the loaded
-        calibration and strategy; a new DTC operation cycle; default session, locked."""
+        calibration and strategy, keeping the mu factors learned so far (as a shut-down saves
+        and the next start-up loads them; the touch-point estimates are not persisted, they
+        start over as after a power cycle); the XCP calibration page back to the loaded
+        calibration (what the rebuilt application runs on); a new DTC operation cycle;
+        default session, locked."""
         self.reset_pending = False
         proc = self.proc
+        learned = proc.app.control.mu_adapt.document()
         proc.app.soft_reset()
+        proc.app.control.mu_adapt.load_document(learned, "learned before the soft reset")
+        if getattr(proc, "xcp", None) is not None:
+            proc.xcp.reload_page()
         self._faults = proc.app.supervision.faults
         self.dtc.start_operation_cycle()
         self._to_default_session()
@@ -235,6 +244,9 @@ class UdsServer:
             return struct.pack(">ff", est[0].estimate, est[1].estimate)
         if did == DID_MU:                 # eq 14 friction coefficient estimates [1]
             return struct.pack(">ff", st.mu1, st.mu2)
+        if did == DID_MU_FACTOR:          # learned mu_true / mu_model of clutch 1, 2 (mu adaptation) [1]
+            ad = app.control.mu_adapt
+            return struct.pack(">ff", ad.k1, ad.k2)
         if did == DID_PHASE:
             return bytes((st.pout.phase,))
         if did == DID_GEAR:

@@ -120,11 +120,7 @@ class XcpSlave:
         # the calibration RAM page: the working page the master writes (idle work), and what
         # the tick reads, swapped in at the tick boundary (tick()); page bytes = running values
         self.page = bytearray(PAGE_SIZE)
-        cal = self.app.cal
-        for c in CHARACTERISTICS:
-            struct.pack_into(c.fmt, self.page, c.address - CHARACTERISTIC_BASE, read_calibration_value(cal, c))
-        self._pending = []               # (characteristic, value), applied by the next tick()
-        self._swap = None                # preallocated per write: callable applying all pending
+        self.reload_page()
         self.daq: list[_DaqList] = []
         self._daq_ptr = None             # (list, odt, entry)
         self._running: list = []         # the running DAQ lists (rebuilt at START/STOP, idle work)
@@ -139,6 +135,16 @@ class XcpSlave:
         self.tx_errors = 0
         self.swap_log: list = []         # (tick applied, name, value): what changed when
         proc.node.idle_work.append(self.service)
+
+    def reload_page(self) -> None:
+        """The RAM page from the calibration the application runs on (start-up; UDS soft reset,
+        which rebuilds the application from the loaded calibration): writes not yet swapped in
+        are dropped."""
+        cal = self.app.cal
+        for c in CHARACTERISTICS:
+            struct.pack_into(c.fmt, self.page, c.address - CHARACTERISTIC_BASE, read_calibration_value(cal, c))
+        self._pending = []               # (characteristic, value), applied by the next tick()
+        self._swap = None                # preallocated per write: callable applying all pending
 
     # ------------------------------------------------------------------ per tick (no allocation)
     def tick(self, tick: int) -> None:

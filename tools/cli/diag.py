@@ -21,12 +21,14 @@ DIDS = {
     "calibration-hash": (0xF1A0, "hex"),
     "touch-points": (0xF1B0, ">ff"),
     "mu": (0xF1B1, ">ff"),
+    "mu-factor": (0xF1B2, ">ff"),
     "phase": (0xF1C0, ">B"),
     "gear": (0xF1C1, ">BB"),
     "deadline": (0xF1D0, ">IIII"),
     "diag-link": (0xF1D1, ">IIII"),
 }
-DID_FIELDS = {"touch-points": ("q_touch1_rad", "q_touch2_rad"), "mu": ("mu1", "mu2"), "phase": ("phase",),
+DID_FIELDS = {"touch-points": ("q_touch1_rad", "q_touch2_rad"), "mu": ("mu1", "mu2"),
+              "mu-factor": ("mu_factor1", "mu_factor2"), "phase": ("phase",),
               "gear": ("gear", "target_gear"),
               "deadline": ("ticks", "overruns", "compute_max_us", "lateness_max_us"),
               "diag-link": ("rx_frames", "rx_dropped", "tx_frames", "isotp_errors")}
