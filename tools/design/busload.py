@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from dataclasses import dataclass
 
 from brdct_common.dbc import bus_bitrates, database_attribute, load_database, message_timing
@@ -144,6 +145,53 @@ def busload(db) -> BusLoadResult:
                          classic_realtime_load=classic)
 
 
+# XCP (docs/xcp.md) is on the second channel, never on the DBC's bus (docs/can_contract.md, "the
+# XCP decision"): its frames are not in the DBC and not in the totals above. Its own channel:
+# classic 8-byte frames (firmware_py/xcp/slave.py MAX_CTO = MAX_DTO = 8), one DAQ frame per ODT
+# and event, and at most one command answered per tick (one CMD/RES pair per 0.5 ms).
+XCP_FRAME_BYTES = 8
+XCP_TICK_S = 0.0005
+XCP_DEFAULT_BPS = 1_000_000
+
+
+@dataclass(frozen=True)
+class XcpChannelLoad:
+    """Worst-case load of the XCP channel: ``tick_odts`` DAQ frames every tick, ``task_odts``
+    every 10 ms, plus (``with_commands``) one CMD/RES pair per tick; fractions of bus time."""
+
+    bitrate_bps: int
+    tick_odts: int
+    task_odts: int
+    frame_time_s: float
+    daq_load: float
+    command_load: float
+    max_tick_odts: int            # per-tick ODTs that fit in the channel (100 %) without commands
+
+    @property
+    def total_load(self) -> float:
+        return self.daq_load + self.command_load
+
+
+def xcp_channel_load(tick_odts: int, task_odts: int = 0, bitrate_bps: int = XCP_DEFAULT_BPS) -> XcpChannelLoad:
+    """Worst-case load of a DAQ configuration on the XCP channel (classic CAN, 11-bit ids)."""
+    if tick_odts < 0 or task_odts < 0 or bitrate_bps <= 0:
+        raise ValueError("ODT counts must be >= 0 and the bit rate > 0")
+    frame = classic_frame_bits(XCP_FRAME_BYTES) / bitrate_bps
+    return XcpChannelLoad(bitrate_bps=bitrate_bps, tick_odts=tick_odts, task_odts=task_odts,
+                          frame_time_s=frame,
+                          daq_load=tick_odts * frame / XCP_TICK_S + task_odts * frame / 0.010,
+                          command_load=2 * frame / XCP_TICK_S,
+                          max_tick_odts=int(XCP_TICK_S // frame))
+
+
+def format_xcp(x: XcpChannelLoad) -> str:
+    return (f"XCP is on the second channel (docs/xcp.md), not on this bus and not in the totals above. "
+            f"There, classic CAN {x.bitrate_bps / 1e6:g} Mbit/s, 8-byte frames of {x.frame_time_s * 1e6:.0f} us "
+            f"worst case: {x.tick_odts} ODT frame(s) per tick + {x.task_odts} per 10 ms = "
+            f"{100 * x.daq_load:.1f} % DAQ, + {100 * x.command_load:.1f} % if a command is answered every tick; "
+            f"at most {x.max_tick_odts} per-tick ODT frames fit in the channel.")
+
+
 def format_table(result: BusLoadResult) -> str:
     """The bus-load table as Markdown-compatible text."""
     bus = (f"CAN FD {result.nominal_bps / 1e6:g} Mbit/s nominal / {result.data_bps / 1e6:g} Mbit/s data"
@@ -186,9 +234,20 @@ def main(argv: list[str] | None = None) -> int:
     """Print the bus-load table of the DBC; exit status 1 if the real-time load is over the limit."""
     parser = argparse.ArgumentParser(prog="brdct busload", description=__doc__.split("\n")[0])
     parser.add_argument("--dbc", default=None, help="DBC file (default: dbc/brdct_bench.dbc)")
+    parser.add_argument("--xcp-odts", default="1,0", metavar="TICK,TASK",
+                        help="XCP DAQ frames per 0.5 ms tick and per 10 ms on the second channel (default 1,0)")
+    parser.add_argument("--xcp-bitrate", type=int, default=XCP_DEFAULT_BPS, help="XCP channel bit rate [bit/s]")
     args = parser.parse_args(argv)
+    try:
+        tick_odts, task_odts = (int(v) for v in args.xcp_odts.split(","))
+        xcp = xcp_channel_load(tick_odts, task_odts, args.xcp_bitrate)
+    except ValueError:
+        print(f"brdct busload: --xcp-odts {args.xcp_odts!r} / --xcp-bitrate {args.xcp_bitrate}: expected two "
+              "counts >= 0 like 5,2 and a bit rate > 0", file=sys.stderr)
+        return 2
     result = busload(load_database(args.dbc))
     print(format_table(result))
+    print(format_xcp(xcp))
     return 0 if result.realtime_load < result.limit_fraction else 1
 
 
