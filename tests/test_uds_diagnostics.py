@@ -182,3 +182,46 @@ def test_soft_reset_reinitialises_only_in_neutral_or_fault_safe(tmp_path):
                 break
         assert refused, "never caught the firmware in INIT after a reset"
 
+
+
+def test_soft_reset_returns_the_xcp_page_to_the_loaded_calibration():
+    """After a soft reset the application runs on the calibration loaded at start-up, so the
+    XCP RAM page must show those values again, not a gain written before the reset (else an
+    upload would report a value the tick no longer uses). In-process firmware process with its
+    XCP slave on a virtual bus; the write goes through the slave's command handler (seed and
+    key, SET_MTA, DOWNLOAD) and its tick swap; the reset is the server's reset step (the UDS
+    request path and its NEUTRAL / FAULT_SAFE condition are tested over udsoncan above)."""
+    import struct
+
+    from brdct_common.transport import open_bus
+    from firmware_py.diagnostics.dtc_store import DtcStore
+    from firmware_py.diagnostics.security import development_key
+    from firmware_py.diagnostics.uds_server import UdsServer
+    from firmware_py.xcp.registry import by_name
+    from firmware_py.xcp.slave import XcpSlave
+    from tools.run.inprocess import InProcessBench
+
+    bench = InProcessBench("upshift-validation")
+    xbus = open_bus("virtual", f"xcp-reset-{id(bench)}", fd=False)
+    try:
+        fw = bench.fw
+        slave = XcpSlave(fw, xbus)
+        fw.xcp = slave
+        server = UdsServer(fw, DtcStore(None))
+        kp = by_name("force_kp")
+        cal_kp = struct.unpack("<f", struct.pack("<f", fw.app.cal.control.force_kp))[0]
+        assert slave.handle(b"\xff\x00")[0] == 0xFF                       # CONNECT
+        seed = slave.handle(b"\xf8\x00\x01")[2:]                          # GET_SEED CAL/PAG
+        key = development_key(seed, 1)
+        assert slave.handle(bytes((0xF7, len(key))) + key)[0] == 0xFF      # UNLOCK
+        assert slave.handle(b"\xf6\x00\x00\x00" + struct.pack("<I", kp.address)) == b"\xff"
+        assert slave.handle(b"\xf0\x04" + struct.pack("<f", 2.0)) == b"\xff"
+        slave.tick(1)                                                      # the swap at the boundary
+        assert fw.app.control.act1.g.force_kp == 2.0
+        assert struct.unpack("<f", slave.read_memory(kp.address, 4))[0] == 2.0
+        server._soft_reset()
+        assert fw.app.control.act1.g.force_kp == fw.app.cal.control.force_kp
+        assert struct.unpack("<f", slave.read_memory(kp.address, 4))[0] == cal_kp
+    finally:
+        xbus.shutdown()
+        bench.close()
