@@ -20,6 +20,7 @@ from udsoncan.services import DiagnosticSessionControl
 
 from firmware_py.diagnostics.dtc_store import CONFIRMED, TEST_FAILED, dtc_of
 from firmware_py.fault_monitor import FAULT_FORCE1
+from firmware_py.mu_adaptation import SCHEMA as MU_SCHEMA
 from firmware_py.phases import Phase
 from tools.cli.diag import DIDS, decode_did
 from tools.run.launcher import run_bench
@@ -133,6 +134,27 @@ def _wait_phase(client, phase, tries=400):
     pytest.fail(f"the firmware never reached {Phase(phase).name}")
 
 
+def test_soft_reset_keeps_the_learned_mu_factors(tmp_path):
+    """The mu factors learned so far survive ECUReset softReset (DID 0xF1B2 reads the same
+    before and after; before the fix the rebuild from the start-up calibration put them back to
+    1). They were learned by an earlier run and saved by its shut-down: the firmware loads them
+    at start-up from --adaptation-file, the path a learned value takes into a run. The tick
+    counter shows that the reset took place."""
+    k = (1.125, 0.875)                                 # inside the calibration bounds 0.5..2, exact in float32
+    adaptation = tmp_path / "mu_adaptation.json"
+    adaptation.write_text(json.dumps({"schema": MU_SCHEMA, "variant": "brdct", "mu_factor": list(k),
+                                      "observed_slip_s": [3.0, 2.0]}))
+    with firmware_with_tester(tmp_path / "fw", extra=["--adaptation-file", str(adaptation)]) as (client, _):
+        assert tuple(_read(client, "mu-factor").values()) == k
+        _wait_phase(client, Phase.FAULT_SAFE)
+        client.change_session(EXTENDED)
+        client.unlock_security_access(1)
+        ticks_before = _read(client, "deadline")["ticks"]
+        assert raw_request(client, b"\x11\x03") == b"\x51\x03"
+        assert _read(client, "deadline")["ticks"] < ticks_before
+        assert tuple(_read(client, "mu-factor").values()) == k
+
+
 def test_soft_reset_reinitialises_only_in_neutral_or_fault_safe(tmp_path):
     """Alone on the bus the firmware starts in INIT and, without sensor frames, aborts to
     FAULT_SAFE on the 2 s INIT time limit. In FAULT_SAFE the reset is accepted and the firmware
@@ -160,3 +182,46 @@ def test_soft_reset_reinitialises_only_in_neutral_or_fault_safe(tmp_path):
                 break
         assert refused, "never caught the firmware in INIT after a reset"
 
+
+
+def test_soft_reset_returns_the_xcp_page_to_the_loaded_calibration():
+    """After a soft reset the application runs on the calibration loaded at start-up, so the
+    XCP RAM page must show those values again, not a gain written before the reset (else an
+    upload would report a value the tick no longer uses). In-process firmware process with its
+    XCP slave on a virtual bus; the write goes through the slave's command handler (seed and
+    key, SET_MTA, DOWNLOAD) and its tick swap; the reset is the server's reset step (the UDS
+    request path and its NEUTRAL / FAULT_SAFE condition are tested over udsoncan above)."""
+    import struct
+
+    from brdct_common.transport import open_bus
+    from firmware_py.diagnostics.dtc_store import DtcStore
+    from firmware_py.diagnostics.security import development_key
+    from firmware_py.diagnostics.uds_server import UdsServer
+    from firmware_py.xcp.registry import by_name
+    from firmware_py.xcp.slave import XcpSlave
+    from tools.run.inprocess import InProcessBench
+
+    bench = InProcessBench("upshift-validation")
+    xbus = open_bus("virtual", f"xcp-reset-{id(bench)}", fd=False)
+    try:
+        fw = bench.fw
+        slave = XcpSlave(fw, xbus)
+        fw.xcp = slave
+        server = UdsServer(fw, DtcStore(None))
+        kp = by_name("force_kp")
+        cal_kp = struct.unpack("<f", struct.pack("<f", fw.app.cal.control.force_kp))[0]
+        assert slave.handle(b"\xff\x00")[0] == 0xFF                       # CONNECT
+        seed = slave.handle(b"\xf8\x00\x01")[2:]                          # GET_SEED CAL/PAG
+        key = development_key(seed, 1)
+        assert slave.handle(bytes((0xF7, len(key))) + key)[0] == 0xFF      # UNLOCK
+        assert slave.handle(b"\xf6\x00\x00\x00" + struct.pack("<I", kp.address)) == b"\xff"
+        assert slave.handle(b"\xf0\x04" + struct.pack("<f", 2.0)) == b"\xff"
+        slave.tick(1)                                                      # the swap at the boundary
+        assert fw.app.control.act1.g.force_kp == 2.0
+        assert struct.unpack("<f", slave.read_memory(kp.address, 4))[0] == 2.0
+        server._soft_reset()
+        assert fw.app.control.act1.g.force_kp == fw.app.cal.control.force_kp
+        assert struct.unpack("<f", slave.read_memory(kp.address, 4))[0] == cal_kp
+    finally:
+        xbus.shutdown()
+        bench.close()
