@@ -137,6 +137,7 @@ class Control:
         self._boost_max = cl.lockup_boost_max
         self._boost_lock_slip = cl.guard_lock_slip_rad_s
         self.lockup_boost = 1.0
+        self.lockup_loaded_since_s = -1.0   # LOCKUP phase time at the kiss point (-1: not yet)
 
     # ------------------------------------------------------------------ references
     def references(self, st: TickState) -> None:
@@ -243,8 +244,10 @@ class Control:
         phase = pout.phase
         if phase == _PH_INIT or phase == _PH_NEUTRAL or phase == _PH_FAULT:
             self._select_models(st)
-        if phase != _PH_LOCKUP and phase != _PH_ENGAGED:
-            self.lockup_boost = 1.0
+        if phase != _PH_LOCKUP:
+            self.lockup_loaded_since_s = -1.0
+            if phase != _PH_ENGAGED:
+                self.lockup_boost = 1.0
         a1 = self.a1
         a2 = self.a2
         on = pout.oncoming
@@ -343,19 +346,29 @@ class Control:
     def _lockup_clamp_factor(self, st: TickState, ctrl: ClutchActuatorController, pt: float) -> float:
         """Lock-up at low mu (issue 11 sec 4): when the facing has less mu than the HOLD clamp
         assumes (mu_hold), the slip left at LOCKUP entry does not close and LOCKUP would time out
-        (code 2). After ``lockup_boost_delay_s`` of open slip the clamp factor grows at
+        (code 2). After ``lockup_boost_delay_s`` of *loaded* slip the clamp factor grows at
         ``lockup_boost_rate_per_s`` while |slip| stays above the "locked" band, up to
         ``lockup_boost_max``; the pack bounds the force by its full clamp (hold_closed_force_N,
-        PackModel.command_hold) or the travel range. The factor that closed the slip stays in
-        ENGAGED (the same facing still has the same mu) and is reset in every other phase
-        (``actuators``). Only the robust controller (not in the tie-up experiment)."""
-        if st.pout.phase == _PH_LOCKUP and pt > self._boost_delay:
-            pin = st.pin
-            slip = pin.w_ps - (pin.w_c1 if ctrl is self.a1 else pin.w_c2)
-            b = self.lockup_boost
-            if (slip > self._boost_lock_slip or slip < -self._boost_lock_slip) and b < self._boost_max:
-                b += self._boost_rate * self.dt
-                self.lockup_boost = b if b < self._boost_max else self._boost_max
+        PackModel.command_hold) or the travel range. The delay counts from the clutch's kiss point
+        (``ctrl.engaged``, the actuator at the disk), not from the phase entry: a clutch that
+        enters LOCKUP open (the standstill lock-up when LAUNCH ends at its first tick) first
+        travels ~80-90 ms to the disk, slip that no clamp can close, and at nominal mu then
+        locks within ~45 ms of touching; the clamp is for a facing that still slips after twice
+        that. A shift's on-coming clutch is at the disk on entry: the clock starts there.
+        The factor that closed the slip stays in ENGAGED (the same facing still has the same mu)
+        and is reset in every other phase (``actuators``). Only the robust controller (not in
+        the tie-up experiment)."""
+        if st.pout.phase == _PH_LOCKUP:
+            since = self.lockup_loaded_since_s
+            if since < 0.0 and ctrl.engaged:
+                since = self.lockup_loaded_since_s = pt
+            if since >= 0.0 and pt - since > self._boost_delay:
+                pin = st.pin
+                slip = pin.w_ps - (pin.w_c1 if ctrl is self.a1 else pin.w_c2)
+                b = self.lockup_boost
+                if (slip > self._boost_lock_slip or slip < -self._boost_lock_slip) and b < self._boost_max:
+                    b += self._boost_rate * self.dt
+                    self.lockup_boost = b if b < self._boost_max else self._boost_max
         return self.lockup_boost
 
     def _cmd_slip_launch(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool,
