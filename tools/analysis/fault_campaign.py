@@ -85,7 +85,7 @@ EXPECTED_PHASE = {
     # (plant_sim/friction.py), so the -0.1 step still leaves ~0.30 at lock-up (0.24 with the
     # former rising mu(slip)) and the launch locks in time: warning 45 only, the default row
     # hot_disk at launch: the lock-up adds clamp at low mu (control._lockup_clamp_factor) and
-    # locks up (276 ms) instead of the former LOCKUP_TIMEOUT (code 2): warning 45, the default row
+    # locks up (265 ms) instead of the former LOCKUP_TIMEOUT (code 2): warning 45, the default row
 }
 VARIANTS = ("brdct", "conventional")
 #: the conventional pack's rows that differ from the BR-DCT's (it has no eq 14/15: no mu
@@ -96,12 +96,15 @@ EXPECTED_VARIANT = {"conventional": {
     ("force_drift", "launch"): (fm.FAULT_ENC_FORCE2, SAFE, 100.0),
     ("force_drift", "torque"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
     ("force_drift", "inertia"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
-    # the lock-up's extra clamp closes the slip (152 ms): no code 2 any more, and no eq 14 to warn
+    # the lock-up's extra clamp closes the slip (262 ms): no code 2 any more, and no eq 14 to warn
     ("hot_disk", "launch"): (0, NONE, math.inf),
-    # a slowed screw in the inertia phase: the encoder-speed residual (32), 2.5 ms on the merged
-    # firmware (undetected on the robust-controller branch before the lock-up extra clamp,
-    # whose firmer ENGAGED clamp changes the inertia-phase motion; docs/faults.md)
-    ("actuator_slow", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 40.0),
+    # a slowed screw in the inertia phase: the robust controller's loop keeps it moving at
+    # 10-20 mm/s and the per-tick speed residual stays under its limit; undetected, with no
+    # effect on the shift (peak negative torque 0, jerk 10 m/s^3). It was found (32, 2.5 ms)
+    # only while the lock-up extra clamp over-clamped the nominal standstill lock-up (a drive-
+    # line shuffle lasting into the up-shift); that clamp now leaves nominal lock-ups alone
+    # (control._lockup_clamp_factor, docs/faults.md)
+    ("actuator_slow", "inertia"): (0, NONE, math.inf),
     **{(c, p): (0, NONE, math.inf) for c in ("clutch_wear", "spring_ageing", "mu_step") for p in PHASES},
     ("hot_disk", "torque"): (0, NONE, math.inf),
     ("hot_disk", "inertia"): (0, NONE, math.inf),
