@@ -218,7 +218,7 @@ class ClosedLoopCalibration:
     mu_adapt_min_torque_Nm: float       # ... and carrying at least this torque
     # lock-up at low mu (issue 11 sec 4): LOCKUP's HOLD clamp grows while the slip stays open
     lockup_boost_delay_s: float = 0.08  # slip time since the kiss point before more clamp is tried
-    lockup_boost_rate_per_s: float = 24.0   # growth of the clamp factor per second of open slip
+    lockup_boost_rate_per_s: float = 12.0   # growth of the clamp factor per second of open slip
     lockup_boost_max: float = 3.0       # factor bound (the force limit bounds it too)
 
 

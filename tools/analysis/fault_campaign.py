@@ -85,7 +85,7 @@ EXPECTED_PHASE = {
     # (plant_sim/friction.py), so the -0.1 step still leaves ~0.30 at lock-up (0.24 with the
     # former rising mu(slip)) and the launch locks in time: warning 45 only, the default row
     # hot_disk at launch: the lock-up adds clamp at low mu (control._lockup_clamp_factor) and
-    # locks up (265 ms) instead of the former LOCKUP_TIMEOUT (code 2): warning 45, the default row
+    # locks up (286.5 ms) instead of the former LOCKUP_TIMEOUT (code 2): warning 45, the default row
 }
 VARIANTS = ("brdct", "conventional")
 #: the conventional pack's rows that differ from the BR-DCT's (it has no eq 14/15: no mu
@@ -96,7 +96,7 @@ EXPECTED_VARIANT = {"conventional": {
     ("force_drift", "launch"): (fm.FAULT_ENC_FORCE2, SAFE, 100.0),
     ("force_drift", "torque"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
     ("force_drift", "inertia"): (fm.FAULT_ENC_FORCE1, SAFE, 100.0),
-    # the lock-up's extra clamp closes the slip (262 ms): no code 2 any more, and no eq 14 to warn
+    # the lock-up's extra clamp closes the slip (279.5 ms): no code 2 any more, and no eq 14 to warn
     ("hot_disk", "launch"): (0, NONE, math.inf),
     # a slowed screw in the inertia phase: the robust controller's loop keeps it moving at
     # 10-20 mm/s and the per-tick speed residual stays under its limit; undetected, with no
