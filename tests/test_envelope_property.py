@@ -112,13 +112,20 @@ def test_brdct_downshift_at_the_top_of_the_design_range_completes(case):
     _check_inside(case)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="open: found by the big profile: the conventional power-on down-shift at a "
-                          "bench mu scale of 0.11 (mu ~0.04, 156 degC) completes (with the lock-up's "
-                          "extra clamp) instead of reaching FAULT_SAFE; whether completing is wrong "
-                          "there is not yet analysed")
-def test_conventional_downshift_far_below_the_envelope_found_by_hypothesis():
-    _check_outside(("downshift", "conventional", -0.19, 0.11, 156.0))
+def test_conventional_downshift_at_the_bench_mu_floor_completes():
+    """Found by the big profile as a "far below the envelope" draw (mu scale 0.11, 156 degC,
+    MuModelError -0.19) that completed instead of reaching FAULT_SAFE. Completing is right: the
+    bench clamps the facing mu at its physical floor (params/bench_conventional.toml mu_min =
+    0.15, a charred facing), so the scale puts the facing at 0.15, not at 0.04, the mu of the
+    hot-disk launch that the robust controller (mu adaptation, the lock-up's extra clamp) is made
+    to carry. The shift must then complete like one inside the envelope: no FAULT_SAFE (every
+    phase within its time limit), and below the 18 m/s^3 comfort limit of the envelope."""
+    from plant_sim.params import load_variant
+    mu_floor = load_variant("conventional").friction.mu_min
+    row = _run("downshift", "conventional", -0.19, 0.11, 156.0)
+    assert row["mu_phys_shift_start"] == pytest.approx(mu_floor)     # the floor, not 0.11 x 0.36
+    assert row["completed"] and not row["fault_safe"], (row["reason"], row["fault_name"])
+    assert row["max_jerk_m_per_s3"] < 18.0
 
 
 #: the big profiles are 22 full bench runs: opt-in (BRDCT_BIG_PROPERTIES=1), not in the default suite
