@@ -109,3 +109,32 @@ def test_hot_disk_launch_locks_up_with_the_extra_clamp_and_times_out_without(var
     assert ph_off == PH_FAULT and code_off == FAULT_PHASE_TIMEOUT
     assert AbortReason(abort_off) == AbortReason.LOCKUP_TIMEOUT
     assert t_lock < t_off                          # locked before the limit that ended the other run
+
+
+def test_the_growing_clamp_factor_is_allocation_free():
+    """The hot-disk launch's LOCKUP, every firmware tick traced by the allocation checker
+    (tests/_alloc.py, as tests/test_tick_allocation_trace.py): the kiss-point clock and the
+    growing factor (nominal runs no longer reach that branch) create nothing in the tick."""
+    from _alloc import TickAllocationChecker, register_codec_sources
+    from test_tick_allocation_trace import KNOWN, TracedRun
+
+    chk = TickAllocationChecker(allow=KNOWN)
+    run = TracedRun(chk)
+    bench = InProcessBench("upshift-validation", variant="brdct")
+    register_codec_sources(bench.fw_node.codebook)
+    ev = FaultEvent("hot_disk", trigger="launch", delay_s=0.03, duration_s=math.inf, clutch=1, value=math.nan)
+    sc = campaign_scenario([ev])
+    bench.plant.scenario = sc
+    bench.plant.fault_schedule = sc.fault_schedule
+    bench.plant.start()
+    ctl = bench.app.control
+    st = bench.app.state
+    hook = lambda fw, t, k: run.tick(bench, t, k)  # noqa: E731
+    try:
+        while bench.step(hook) and not (st.pout.phase == PH_ENGAGED and ctl.lockup_boost > 1.0):
+            pass
+    finally:
+        bench.close()
+    assert ctl.lockup_boost > 1.2                   # the growth branch ran
+    assert run.by_phase["LOCKUP"] > 400
+    chk.assert_clean()
