@@ -362,7 +362,7 @@ class Control:
                          pt: float) -> None:
         pin = st.pin
         w_c = pin.w_c1 if ctrl is self.a1 else pin.w_c2
-        ctrl.set_torque(self.launch.torque_target(pin.w_ps, w_c, pin.driver_torque_Nm, pt))
+        ctrl.set_torque(self.launch.torque_target(pin.w_ps, w_c, pin.driver_torque_Nm, pt, st.w_v))
 
     def _cmd_ramp_up(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool, pt: float) -> None:
         r = pt / self._tp_ramp_s

@@ -7,6 +7,9 @@ plant's ground truth (plant_truth.csv, or the same columns sampled in process):
 - ``lockup_jerk_mps3``: max |vehicle jerk| (tools.analysis.experiments.vehicle_jerk, the same
   filter as every jerk figure of the bench) from ``LOCK_WINDOW_S[0]`` before to
   ``LOCK_WINDOW_S[1]`` after lock-up; the issue's limit is 10 m/s^3;
+- ``slip_start_jerk_mps3``: max |jerk| from the pedal step to the start of the lock-up window
+  (``LOCK_WINDOW_S[0]`` before lock-up; the end of the run if it never locks up): the shock of
+  the clutch starting to carry torque and the slip phase, held to the same 10 m/s^3;
 - ``max_jerk_mps3``: max |jerk| from the pedal step to the end of the run;
 - ``clutch_energy_J``: friction work of clutch 1, integral of T_c1 (w_ps - w_c1) dt from the
   pedal step to lock-up (or the end of the run);
@@ -52,6 +55,7 @@ def analyse_drive_away(tr: dict, wheel_radius_m: float, t_pedal_s: float) -> dic
     _, jerk = vehicle_jerk(t, w_v, wheel_radius_m)
     out = {"t_pedal_s": float(t_pedal_s), "t_lockup_s": None, "slip_duration_s": None,
            "lockup_jerk_mps3": None, "lockup_jerk_limit_mps3": LOCKUP_JERK_LIMIT_MPS3,
+           "slip_start_jerk_mps3": None,
            "max_jerk_mps3": float(np.max(np.abs(jerk[i0:]))) if t.size - i0 > 2 else None}
     i_end = i_lock if i_lock is not None else t.size - 1
     slip = w_ps - w_c1
@@ -61,6 +65,9 @@ def analyse_drive_away(tr: dict, wheel_radius_m: float, t_pedal_s: float) -> dic
     out["vehicle_speed_end_mps"] = float(w_v[-1] * wheel_radius_m)
     x = np.concatenate(([0.0], np.cumsum(0.5 * (w_v[i0 + 1:] + w_v[i0:-1]) * np.diff(t[i0:]) * wheel_radius_m)))
     out["rollback_m"] = float(max(0.0, -np.min(x)))
+    i_ss = int(np.searchsorted(t, t[i_lock] - LOCK_WINDOW_S[0])) if i_lock is not None else t.size
+    if i_ss - i0 > 2:
+        out["slip_start_jerk_mps3"] = float(np.max(np.abs(jerk[i0:i_ss])))
     if i_lock is not None:
         out["t_lockup_s"] = float(t[i_lock])
         out["slip_duration_s"] = float(t[i_lock] - t[i_on])
