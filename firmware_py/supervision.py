@@ -18,6 +18,7 @@ from .touch_point_adaptation import TouchPointAdaptation
 _PH_FAULT = int(Phase.FAULT_SAFE)
 _PH_NEUTRAL = int(Phase.NEUTRAL)
 _PH_ENGAGED = int(Phase.ENGAGED)
+_PH_LAUNCH = int(Phase.LAUNCH)
 
 
 class Supervision:
@@ -39,6 +40,9 @@ class Supervision:
         self.pm = PhaseMachine(limits or PhaseLimits(max_gear=2))
         # bound once at start-up: the tick calls them without building bound methods
         self._tpa_update = self.tpa.update
+        self._tpa_launch = self.tpa.update_launch
+        self._J_ps = strategy.J_ps
+        self._dt = tick_s
         self._pm_step = self.pm.step
         self._obs1 = estimation.obs1
         self._obs2 = estimation.obs2
@@ -51,6 +55,9 @@ class Supervision:
         if ok:
             ph = st.prev_phase
             self._tpa_update(st.ticks, ph == _PH_NEUTRAL or ph == _PH_ENGAGED, a1.is_open, a2.is_open)
+            # LAUNCH: eq 15 against the PS-shaft torque balance (issue 11 sec 3)
+            self._tpa_launch(ph == _PH_LAUNCH, ph == _PH_NEUTRAL, st.pin.w_ps, st.T_ps_cmd,
+                             self._J_ps, self._dt, st.ticks)
         pin = st.pin
         f = self.faults
         f.reset_requested = pin.driver_request == REQ_RESET_FAULT

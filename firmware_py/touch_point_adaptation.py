@@ -22,7 +22,25 @@ clutch is confirmed open and the phase is NEUTRAL or ENGAGED, so an engagement n
 map change. Every applied step is logged (``log``: tick, clutch, estimate, new q_touch) and
 counted; ``adapted`` tells the fault monitor to raise the TOUCH_POINT warning.
 
-Per-tick ``update`` is allocation-free; the log grows by one tuple per applied step.
+In LAUNCH (issue 11 sec 3: slow, torque-controlled engagements). The approach estimate above
+needs the clutch to pass the real kiss point; with the real touch point *later* than the map,
+the eq-15 torque loop stops short of it (eq 15 reads the map's N(theta) and reports the target
+torque) and the launch never ends. ``update_launch`` therefore checks eq 15 against the torque
+balance of the power-source shaft, the drive line's own torque measurement:
+
+    T_bal = T_ps - J_ps dw_ps/dt,       T_ps: the firmware's own torque request to the source
+
+valid only while the request has been steady for ``balance_settle_s`` (the engine's torque lag)
+and the source runs above the idle speed learned in NEUTRAL (an idle governor adds torque the TCU
+does not know below it). Eq 15 rearranged with T_bal for T_c gives the normal force the pack
+really carries, N_bal = N_map(theta) + (T_bal - T_eq15) / (R_b tan a); its travel through the
+inverted cushion map, theta - N^-1(N_bal) / c, is the touch point (for N_bal <= 0 the touch point
+lies beyond theta: ``late_push_q`` past it). The clutch-1 map moves towards that estimate at most
+``launch_rate_q_per_s`` (a continuous, slow change: the torque loop sees no step), bounded to
+``max_offset_q`` from the calibration, and each launch's net change is logged at its end.
+
+Per-tick ``update`` and ``update_launch`` are allocation-free; the log grows by one tuple per
+applied step.
 """
 from __future__ import annotations
 
@@ -36,8 +54,18 @@ class TouchPointAdaptationLimits:
     min_approach_q: float = 0.004       # start the approach at least this far before q_touch [rad]
     gain: float = 0.7
     max_step_q: float = 0.003           # per engagement [rad]
-    max_offset_q: float = 0.008         # from the calibrated touch point [rad] (20 %)
+    max_offset_q: float = 0.012         # from the calibrated touch point [rad] (~0.63 mm of plate travel)
     deadband_q: float = 0.0004          # smaller changes are not applied [rad]
+    # LAUNCH torque-balance check (update_launch)
+    balance_settle_s: float = 0.3       # request steady this long: the engine's torque lag has settled
+    balance_filter_hz: float = 5.0      # PS acceleration / balance filter
+    idle_margin_rad_s: float = 2.0      # PS at least this above the learned idle speed
+    balance_min_model_Nm: float = 3.0   # eq 15 must claim at least this torque
+    late_push_q: float = 0.0005         # no torque felt: touch point beyond the travel by this [rad]
+    launch_rate_q_per_s: float = 0.01   # map change rate in LAUNCH [rad/s] (~80 Nm/s of eq-15 torque)
+    launch_deadband_q: float = 0.001    # eq 15 vs the balance agree to ~3-5 Nm (force-sensor part
+                                        # friction): ~0.0005 rad; smaller offsets are left alone
+    launch_filter_hz: float = 1.0       # estimate filter: below the shuffle, the map moves slowly
 
 
 class ClutchTouchPointEstimator:
@@ -121,6 +149,96 @@ class TouchPointAdaptation:
         self.log: list = []
         self.applied = 0
         self.adapted = False        # a step was applied this tick (fault monitor warning)
+        self.lim = lim
+        # LAUNCH torque-balance state (clutch 1, the launch clutch)
+        self.w_idle = 0.0           # PS speed learned in NEUTRAL with zero request [rad/s]
+        self._idle_primed = False
+        self._w_prev = 0.0
+        self._a_ps = 0.0
+        self._T_req_prev = 0.0
+        self._steady_s = 0.0
+        self.T_bal = 0.0            # PS-shaft torque balance [Nm] (filtered)
+        self.q_bal = 0.0            # touch point from the balance [rad] (filtered)
+        self.balance_valid = False
+        self._launching = False
+        self._q_launch0 = 0.0
+        self.launch_changes = 0     # launches that moved the clutch-1 map
+        self._q_bal_fresh = True
+        self._moving = False        # moving towards the estimate until within 0.1 deadband
+
+    def update_launch(self, launching: bool, idle: bool, w_ps: float, T_req: float,
+                      J_ps: float, dt: float, tick: int) -> None:
+        """One tick of the LAUNCH torque-balance check (module doc), after ``update``.
+        ``launching``: phase LAUNCH; ``idle``: phase NEUTRAL (the idle speed is learned there
+        while the request is zero); w_ps [rad/s]; T_req: this tick's PS torque request [Nm]."""
+        if not self.enabled:
+            return
+        lim = self.lim
+        a = 2.0 * 3.141592653589793 * lim.balance_filter_hz * dt
+        if a > 1.0:
+            a = 1.0
+        if self._idle_primed:
+            self._a_ps += ((w_ps - self._w_prev) / dt - self._a_ps) * a
+        self._idle_primed = True
+        self._w_prev = w_ps
+        dT = T_req - self._T_req_prev
+        self._T_req_prev = T_req
+        self._steady_s = 0.0 if (dT > 0.05 or dT < -0.05) else self._steady_s + dt
+        if idle and -0.05 < T_req < 0.05:
+            self.w_idle += (w_ps - self.w_idle) * a if self.w_idle > 0.0 else w_ps
+        e = self.est[0]
+        m = e.maps
+        if not launching:
+            if self._launching:
+                self._launching = False
+                if m.q_touch != self._q_launch0:
+                    self.launch_changes += 1
+                    self.log.append((tick, 1, self.q_bal, m.q_touch))
+            self.balance_valid = False
+            return
+        if not self._launching:
+            self._launching = True
+            self._q_launch0 = m.q_touch
+            self._q_bal_fresh = True
+            self._moving = False
+            self.T_bal = T_req - J_ps * self._a_ps
+        self.T_bal += (T_req - J_ps * self._a_ps - self.T_bal) * a
+        o = self.obs[0]
+        t_model = o.T_mufree
+        valid = (self._steady_s > lim.balance_settle_s and self.w_idle > 0.0
+                 and w_ps > self.w_idle + lim.idle_margin_rad_s and t_model > lim.balance_min_model_Nm)
+        self.balance_valid = valid
+        if not valid:
+            return
+        q = o.theta_br
+        n_bal = o.N + (self.T_bal - t_model) / m.rb_tan
+        if n_bal > 0.0:
+            q_est = q - m.compression_from_normal_force(n_bal) / m.compression_per_q
+        else:
+            q_est = q + lim.late_push_q
+        b = 2.0 * 3.141592653589793 * lim.launch_filter_hz * dt
+        self.q_bal = q_est if self._q_bal_fresh else self.q_bal + (q_est - self.q_bal) * (b if b < 1.0 else 1.0)
+        self._q_bal_fresh = False
+        d = self.q_bal - m.q_touch
+        # a nominal pack's launch leaves the map alone; once moving, it goes the whole way
+        db = lim.launch_deadband_q
+        if -db < d < db and not self._moving:
+            return
+        self._moving = d > 0.1 * db or d < -0.1 * db
+        step = lim.launch_rate_q_per_s * dt
+        if d > step:
+            d = step
+        elif d < -step:
+            d = -step
+        new = m.q_touch + d
+        hi = e.q_touch_cal + lim.max_offset_q
+        lo = e.q_touch_cal - lim.max_offset_q
+        if new > hi:
+            new = hi
+        elif new < lo:
+            new = lo
+        if new != m.q_touch:
+            self._set_q_touch(0, new)
 
     def update(self, tick: int, between_shifts: bool, open1: bool, open2: bool) -> None:
         """One tick after the observers' update."""
@@ -139,13 +257,17 @@ class TouchPointAdaptation:
             if e2.has_pending and open2:
                 self._apply(1, tick)
 
-    def _apply(self, k: int, tick: int) -> None:
-        e = self.est[k]
-        m = e.maps
-        m.q_touch = e.pending
-        m.x_r_touch = e.pending * m.release_travel_per_q
+    def _set_q_touch(self, k: int, q: float) -> None:
+        """Move clutch k's map (shared by observer and loops) and the loops' cached touch travel."""
+        m = self.est[k].maps
+        m.q_touch = q
+        m.x_r_touch = q * m.release_travel_per_q
         for c in self.ctrls[k]:
             c.x_touch = m.x_r_touch
+
+    def _apply(self, k: int, tick: int) -> None:
+        e = self.est[k]
+        self._set_q_touch(k, e.pending)
         e.has_pending = False
         self.applied += 1
         self.adapted = True
