@@ -203,6 +203,10 @@ class TouchPointAdaptation:
             self._moving = False
             self.T_bal = T_req - J_ps * self._a_ps
         self.T_bal += (T_req - J_ps * self._a_ps - self.T_bal) * a
+        if e.has_pending:
+            # the approach crossed the real kiss point before the map's (touch point earlier):
+            # in LAUNCH the engagement cannot wait for the end of the shift
+            self._apply(0, tick)
         o = self.obs[0]
         t_model = o.T_mufree
         valid = (self._steady_s > lim.balance_settle_s and self.w_idle > 0.0
