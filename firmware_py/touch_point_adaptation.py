@@ -84,6 +84,7 @@ class ClutchTouchPointEstimator:
         self.pending = maps.q_touch
         self.has_pending = False
         self.estimates = 0
+        self.launch_mode = False    # in LAUNCH: gain 1, no per-step limit (bounded by max_offset)
 
     def update(self, q: float, f_a: float) -> None:
         """One tick with the pack coordinate q [rad] and the pack-side force F_a [N]."""
@@ -114,11 +115,14 @@ class ClutchTouchPointEstimator:
         est = q_detect - m.compression_from_normal_force(n_thr) / m.compression_per_q
         self.estimate = est
         self.estimates += 1
-        step = lim.gain * (est - m.q_touch)
-        if step > lim.max_step_q:
-            step = lim.max_step_q
-        elif step < -lim.max_step_q:
-            step = -lim.max_step_q
+        if self.launch_mode:
+            step = est - m.q_touch
+        else:
+            step = lim.gain * (est - m.q_touch)
+            if step > lim.max_step_q:
+                step = lim.max_step_q
+            elif step < -lim.max_step_q:
+                step = -lim.max_step_q
         new = m.q_touch + step
         hi = self.q_touch_cal + lim.max_offset_q
         lo = self.q_touch_cal - lim.max_offset_q
@@ -188,6 +192,7 @@ class TouchPointAdaptation:
             self.w_idle += (w_ps - self.w_idle) * a if self.w_idle > 0.0 else w_ps
         e = self.est[0]
         m = e.maps
+        e.launch_mode = launching
         if not launching:
             if self._launching:
                 self._launching = False
