@@ -10,6 +10,9 @@ Two stages, both a clutch torque target for the variant's own torque control
    at the slip start is about slope * i1 / (r_w m): the slope limit bounds it, and a blend of
    about one shuffle period excites the lightly damped shuffle mode little (a quintic over a
    fixed time has 1.875 times the mean slope at its middle: for the same jerk it takes longer).
+   While the vehicle rolls backwards (hill start, brake released at the pedal step, wheel
+   speed below ``-ROLLBACK_WHEEL_RAD_S``), the slope limit is ``rollback_rate_max``: holding
+   the vehicle on the hill comes before the comfort of the rise.
    The power source gets the driver's torque (PS role DRIVER_DEMAND); the vehicle accelerates
    on the slipping clutch.
 2. *Slip to zero*: once the clutch shaft has reached ``sync_start_fraction`` of the PS speed
@@ -45,6 +48,8 @@ import math
 
 from .reference_planner import SlipReferencePlanner
 
+ROLLBACK_WHEEL_RAD_S = 0.05     # wheel speed below -this: rolling back (~1.5 cm/s), not sensor noise
+
 
 class LaunchController:
     """Clutch torque target of the launch clutch in LAUNCH [Nm]."""
@@ -53,7 +58,9 @@ class LaunchController:
         la = strategy.launch
         self.dt = tick_s
         self.rate_max = la.torque_rate_max_Nm_per_s
-        self.rate_accel = la.torque_rate_max_Nm_per_s / la.torque_rate_blend_s   # [Nm/s^2]
+        self.rate_rollback = la.rollback_rate_max_Nm_per_s
+        self.blend = la.torque_rate_blend_s
+        self._rate_lim = self.rate_max
         self.T_rise = 0.0           # stage-1 ramp state: torque [Nm] and slope [Nm/s]
         self.rate_rise = 0.0
         self.margin = strategy.launch_torque_margin
@@ -98,7 +105,7 @@ class LaunchController:
         change limit), the time-optimal approach that arrives with zero slope, and moves
         towards it by at most a dt per tick."""
         dt = self.dt
-        a = self.rate_accel
+        a = self._rate_lim / self.blend
         e = T_L - self.T_rise
         r = self.rate_rise
         if -a * dt * dt < e < a * dt * dt and -a * dt < r < a * dt:
@@ -106,8 +113,8 @@ class LaunchController:
             self.rate_rise = 0.0
             return True
         v = math.sqrt(2.0 * a * (e if e > 0.0 else -e))
-        if v > self.rate_max:
-            v = self.rate_max
+        if v > self._rate_lim:
+            v = self._rate_lim
         rd = v if e > 0.0 else -v
         dr = a * dt
         if rd > r + dr:
@@ -140,6 +147,7 @@ class LaunchController:
         if T_L < self.creep:
             T_L = self.creep
         if self.stage == 1:
+            self._rate_lim = self.rate_rollback if w_wheel < -ROLLBACK_WHEEL_RAD_S else self.rate_max
             done = self._rise(T_L)
             T = self.T_rise
             self.slip_ref = slip

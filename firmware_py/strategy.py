@@ -47,6 +47,7 @@ class LaunchStrategy:
     torque_max_Nm: float            # launch clutch torque target limit
     torque_rate_max_Nm_per_s: float     # stage 1: slope limit of the launch torque rise
     torque_rate_blend_s: float          # stage 1: time the slope takes to build up / die out
+    rollback_rate_max_Nm_per_s: float   # stage 1: slope limit while the vehicle rolls back
     shuffle_damping_Nms_per_rad: float  # both stages: clutch torque per drive-shaft twist rate
     slip_rate_filter_hz: float      # first-order filter of the measured slip rate
 
@@ -148,6 +149,7 @@ def load_strategy(path: str | Path) -> ShiftStrategy:
         slip_rate_filter_hz=la.positive("slip_rate_filter_hz", maximum=500.0),
         torque_rate_max_Nm_per_s=la.positive("torque_rate_max_Nm_per_s", maximum=5000.0),
         torque_rate_blend_s=la.positive("torque_rate_blend_s", maximum=2.0),
+        rollback_rate_max_Nm_per_s=la.positive("rollback_rate_max_Nm_per_s", maximum=5000.0),
         shuffle_damping_Nms_per_rad=la.nonnegative("shuffle_damping_Nms_per_rad", maximum=100.0))
     la.finish()
     return ShiftStrategy(**dt, **sh, **ex, **fd, plausibility=PlausibilityLimits(**values), launch=launch)

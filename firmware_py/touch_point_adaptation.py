@@ -131,7 +131,8 @@ class ClutchTouchPointEstimator:
         elif new < lo:
             new = lo
         d = new - m.q_touch
-        if d > lim.deadband_q or d < -lim.deadband_q:
+        db = lim.launch_deadband_q if self.launch_mode else lim.deadband_q
+        if d > db or d < -db:
             self.pending = new
             self.has_pending = True
 
