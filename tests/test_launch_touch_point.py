@@ -57,9 +57,10 @@ def test_launch_learns_a_shifted_touch_point_and_locks_up(dxp_m):
     assert summary["success"], summary["reason"]
     assert "FAULT_SAFE" not in summary["phases"]
     assert summary["phases"][-3:] == ["LAUNCH", "LOCKUP", "ENGAGED"]
-    # learned: within 10 % of the initial error (and within 20 um of plate travel)
+    # learned: within 10 % of the initial error and within 50 um of plate travel (a quarter of the
+    # +-0.2 mm tolerance; eq 15 and the PS balance agree to ~3-5 Nm, ~25 um of cushion travel)
     assert abs(e.maps.q_touch - theta_true) < 0.1 * abs(err0)
-    assert abs(e.maps.q_touch - theta_true) * e.maps.rb_tan < 20e-6
+    assert abs(e.maps.q_touch - theta_true) * e.maps.rb_tan < 50e-6
     assert tpa.log and tpa.log[-1][1] == 1
     assert fig["lockup_jerk_mps3"] <= LOCKUP_JERK_LIMIT_MPS3
 
