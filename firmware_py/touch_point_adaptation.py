@@ -92,6 +92,10 @@ class ClutchTouchPointEstimator:
         lim = self.lim
         if q < m.q_touch - lim.min_approach_q:
             self._armed = True
+        # the search window starts where the kiss point can be at all (calibration - max_offset):
+        # a kiss point further than min_approach_q before the map's is seen too (touch point
+        # earlier than the map: the launch's fast approach runs into it)
+        if q < self.q_touch_cal - lim.max_offset_q - lim.min_approach_q:
             self._count = 0
         elif self._armed:
             if q > self._q_prev:

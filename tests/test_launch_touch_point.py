@@ -47,7 +47,7 @@ def _launch_with_touch_shift(dxp_m: float):
     return summary, fig, tpa, theta_true
 
 
-@pytest.mark.parametrize("dxp_m", [0.5e-3, -0.2e-3])
+@pytest.mark.parametrize("dxp_m", [0.5e-3, -0.4e-3])
 def test_launch_learns_a_shifted_touch_point_and_locks_up(dxp_m):
     summary, fig, tpa, theta_true = _launch_with_touch_shift(dxp_m)
     e = tpa.est[0]
