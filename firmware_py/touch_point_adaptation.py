@@ -44,7 +44,13 @@ applied step.
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
+
+#: the defaults' pack coordinate: theta_BR of the BR-DCT, plate travel x_p = R_b tan(a) theta_BR
+#: (Table 2: R_b 91 mm, a 30 deg); ``for_pack`` converts them to another pack's coordinate
+_DEFAULT_PLATE_M_PER_Q = 0.091 * math.tan(math.radians(30.0))
 
 
 @dataclass(frozen=True)
@@ -68,6 +74,19 @@ class TouchPointAdaptationLimits:
     launch_filter_hz: float = 1.0       # estimate filter: below the shuffle, the map moves slowly
 
 
+    def for_pack(self, compression_per_q: float) -> "TouchPointAdaptationLimits":
+        """These limits for a pack whose coordinate q gives plate travel compression_per_q * q
+        (the same plate travels: the conventional pack's q is x_p itself)."""
+        f = _DEFAULT_PLATE_M_PER_Q / compression_per_q
+        if abs(f - 1.0) < 1e-9:
+            return self
+        return dataclasses.replace(
+            self, min_approach_q=self.min_approach_q * f, max_step_q=self.max_step_q * f,
+            max_offset_q=self.max_offset_q * f, deadband_q=self.deadband_q * f,
+            late_push_q=self.late_push_q * f, launch_rate_q_per_s=self.launch_rate_q_per_s * f,
+            launch_deadband_q=self.launch_deadband_q * f)
+
+
 class ClutchTouchPointEstimator:
     """Kiss-point estimate of one clutch from its torque observer (encoder + force)."""
 
@@ -85,6 +104,16 @@ class ClutchTouchPointEstimator:
         self.has_pending = False
         self.estimates = 0
         self.launch_mode = False    # in LAUNCH: gain 1, no per-step limit (bounded by max_offset)
+        # eq 15 exists (ball ramp): the spring curve is F_s S / K; conventional (eq 10): F_s
+        self._ball_ramp = maps.has_mu_free
+
+    def _spring_curve(self, q: float) -> float:
+        """Pack-side actuator force of the open pack (N = 0) at q [N]: eq 15 with T_c = 0, N = 0
+        (ball ramp) or eq 10 with N = 0 (conventional)."""
+        m = self.maps
+        if self._ball_ramp:
+            return m.spring_force(q) * m.spring_arm(q) / m.force_arm(q)
+        return m.spring_force(q)
 
     def update(self, q: float, f_a: float) -> None:
         """One tick with the pack coordinate q [rad] and the pack-side force F_a [N]."""
@@ -99,7 +128,7 @@ class ClutchTouchPointEstimator:
             self._count = 0
         elif self._armed:
             if q > self._q_prev:
-                excess = f_a - m.spring_force(q) * m.spring_arm(q) / m.force_arm(q)
+                excess = f_a - self._spring_curve(q)
                 if excess > lim.kiss_excess_N:
                     if self._count == 0:
                         self._q_first = q
@@ -115,7 +144,11 @@ class ClutchTouchPointEstimator:
         m = self.maps
         lim = self.lim
         # travel the cushion needs for the threshold excess: N (R_b tan a - mu R_c) / K = excess
-        n_thr = lim.kiss_excess_N * m.force_arm(q) / (m.rb_tan - self.mu_model * m.R_c)
+        # (ball ramp, eq 8 slipping); N = excess on the conventional pack (eq 10, no mu)
+        if self._ball_ramp:
+            n_thr = lim.kiss_excess_N * m.force_arm(q) / (m.rb_tan - self.mu_model * m.R_c)
+        else:
+            n_thr = lim.kiss_excess_N
         est = q_detect - m.compression_from_normal_force(n_thr) / m.compression_per_q
         self.estimate = est
         self.estimates += 1
@@ -149,8 +182,11 @@ class TouchPointAdaptation:
 
     def __init__(self, obs1, obs2, controllers1, controllers2, mu_model: float,
                  limits: TouchPointAdaptationLimits | None = None, enabled: bool = True):
-        lim = limits or TouchPointAdaptationLimits()
+        lim = limits or TouchPointAdaptationLimits().for_pack(obs1.maps.compression_per_q)
+        # between shifts: the ball-ramp pack only (the conventional pack's step application was
+        # never validated on the shift scenarios); in LAUNCH: both packs (update_launch)
         self.enabled = enabled and obs1.has_mu_free
+        self.launch_enabled = enabled
         self.obs = (obs1, obs2)
         self.ctrls = (tuple(controllers1), tuple(controllers2))
         self.est = (ClutchTouchPointEstimator(obs1.maps, mu_model, lim),
@@ -180,7 +216,7 @@ class TouchPointAdaptation:
         """One tick of the LAUNCH torque-balance check (module doc), after ``update``.
         ``launching``: phase LAUNCH; ``idle``: phase NEUTRAL (the idle speed is learned there
         while the request is zero); w_ps [rad/s]; T_req: this tick's PS torque request [Nm]."""
-        if not self.enabled:
+        if not self.launch_enabled:
             return
         lim = self.lim
         a = 2.0 * 3.141592653589793 * lim.balance_filter_hz * dt
@@ -218,14 +254,20 @@ class TouchPointAdaptation:
             # in LAUNCH the engagement cannot wait for the end of the shift
             self._apply(0, tick)
         o = self.obs[0]
-        t_model = o.T_mufree
-        valid = (self._steady_s > lim.balance_settle_s and self.w_idle > 0.0
-                 and w_ps > self.w_idle + lim.idle_margin_rad_s and t_model > lim.balance_min_model_Nm)
+        q = o.theta_br
+        if e._ball_ramp:
+            t_model = o.T_mufree
+            valid = (self._steady_s > lim.balance_settle_s and self.w_idle > 0.0
+                     and w_ps > self.w_idle + lim.idle_margin_rad_s and t_model > lim.balance_min_model_Nm)
+            # eq 15 with T_bal for T_c, solved for N
+            n_bal = o.N + (self.T_bal - t_model) / m.rb_tan
+        else:
+            # eq 10: the force sensor measures N + F_s; valid once the map claims contact
+            valid = o.N > o.N_min
+            n_bal = o.F_a - o.F_s
         self.balance_valid = valid
         if not valid:
             return
-        q = o.theta_br
-        n_bal = o.N + (self.T_bal - t_model) / m.rb_tan
         if n_bal > 0.0:
             q_est = q - m.compression_from_normal_force(n_bal) / m.compression_per_q
         else:
@@ -258,6 +300,8 @@ class TouchPointAdaptation:
         """One tick after the observers' update."""
         self.adapted = False
         if not self.enabled:
+            if self.launch_enabled and self.est[0].launch_mode:
+                self.est[0].update(self.obs[0].theta_br, self.obs[0].F_a)
             return
         o1 = self.obs[0]
         o2 = self.obs[1]
