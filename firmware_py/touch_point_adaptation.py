@@ -209,7 +209,7 @@ class TouchPointAdaptation:
         self._q_launch0 = 0.0
         self.launch_changes = 0     # launches that moved the clutch-1 map
         self._q_bal_fresh = True
-        self._moving = False        # moving towards the estimate until within 0.1 deadband
+        self._moving = False        # tracking the balance estimate (this launch)
 
     def update_launch(self, launching: bool, idle: bool, w_ps: float, T_req: float,
                       J_ps: float, dt: float, tick: int) -> None:
@@ -276,11 +276,14 @@ class TouchPointAdaptation:
         self.q_bal = q_est if self._q_bal_fresh else self.q_bal + (q_est - self.q_bal) * (b if b < 1.0 else 1.0)
         self._q_bal_fresh = False
         d = self.q_bal - m.q_touch
-        # a nominal pack's launch leaves the map alone; once moving, it goes the whole way
+        # a nominal pack's launch leaves the map alone (eq 15 and the balance within the deadband)
         db = lim.launch_deadband_q
-        if -db < d < db and not self._moving:
-            return
-        self._moving = d > 0.1 * db or d < -0.1 * db
+        if not self._moving:
+            if -db < d < db:
+                return
+            # once the balance has shown a real offset, it is tracked for the rest of this launch
+            # (a stop inside the deadband would leave ~8 Nm of eq-15 error: a long, hot slip)
+            self._moving = True
         step = lim.launch_rate_q_per_s * dt
         if d > step:
             d = step

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import ast
 import collections
+import dataclasses
+import math
 import inspect
 import textwrap
 import types
@@ -30,6 +32,7 @@ import brdct_common.codec as codec_mod
 import firmware_py.application as app_mod
 from _alloc import TickAllocationChecker, assert_allocation_free, register_codec_sources
 from firmware_py.phases import Phase
+from plant_sim.params import load_variant
 from test_downshift import UpThenDown
 from tools.run.inprocess import InProcessBench
 
@@ -42,6 +45,9 @@ KNOWN = (
     # payload included, as the kernel does for SocketCAN; it stands in for the wire, it is
     # not the firmware's tick (on socketcan / brdct_unix the copy happens in the kernel).
     ("brdct_common/transport.py", None, "new bytearray", "bytearray(data)"),
+    # TouchPointAdaptation log: one tuple per applied step / per launch that moved a map (the
+    # adaptation's record, like the event log: a cold path, once per engagement at most).
+    ("firmware_py/touch_point_adaptation.py", None, None, "self.log.append("),
 )
 
 def _firmware_tick(node, fw, t, k):
@@ -130,6 +136,21 @@ def test_traced_tick_through_every_phase():
         run.run_bench(bench)
         assert bench.plant.scenario.success, bench.plant.scenario.reason
         assert bench.app.control.launch.stage == 2          # the slip-to-zero stage was ticked
+    finally:
+        bench.close()
+    # the same launch with the bench's touch point 0.5 mm later than the firmware's map: the
+    # LAUNCH touch-point adaptation (torque balance, map moved per tick) is ticked too
+    P = load_variant("brdct")
+    pk = P.pack
+    P = dataclasses.replace(P, pack=dataclasses.replace(
+        pk, theta_touch=pk.theta_touch + 0.5e-3 / (pk.R_b * math.tan(pk.alpha))))
+    bench = InProcessBench("launch", params=P)
+    register_codec_sources(bench.fw_node.codebook)
+    try:
+        run.run_bench(bench)
+        assert bench.plant.scenario.success, bench.plant.scenario.reason
+        tpa = bench.app.supervision.tpa
+        assert tpa.launch_changes == 1 and tpa.est[0].maps.q_touch > tpa.est[0].q_touch_cal + 0.008
     finally:
         bench.close()
 
