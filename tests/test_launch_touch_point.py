@@ -7,7 +7,8 @@ N(theta)) reports the target torque while the clutch carries almost none and the
 runs away; the PS-shaft torque balance T_ps - J_ps dw/dt shows it, and the adaptation moves the
 map until eq 15 and the balance agree. With the real touch point *earlier*, the approach crosses
 the real kiss point first and the force leaves the return-spring curve there (the approach
-estimate), applied at once in LAUNCH. Either way the launch must lock up without FAULT_SAFE and
+estimate), applied at once in LAUNCH. On the conventional pack (no eq 15) the force sensor reads
+N + F_s directly (eq 10), which gives the same estimate without the balance. Either way the launch must lock up without FAULT_SAFE and
 the map must end near the bench's touch point, while the nominal pack's map is left alone.
 """
 from __future__ import annotations
@@ -23,15 +24,21 @@ from tools.analysis.drive_away import LOCKUP_JERK_LIMIT_MPS3, analyse_drive_away
 from tools.run.inprocess import InProcessBench
 
 
-def _launch_with_touch_shift(dxp_m: float):
-    """In-process ``launch`` on the BR-DCT with the bench's touch point moved by dxp_m of
-    pressure-plate travel; returns the summary, the drive-away figures, the firmware's adaptation
-    and the bench's true clutch-1 touch point [rad]."""
-    P = load_variant("brdct")
+def _launch_with_touch_shift(dxp_m: float, variant: str = "brdct"):
+    """In-process ``launch`` with the bench's touch point moved by dxp_m of pressure-plate travel;
+    returns the summary, the drive-away figures, the firmware's adaptation and the bench's true
+    clutch-1 touch point in the firmware's pack coordinate (theta_BR [rad]; x_p [m] on the
+    conventional pack)."""
+    P = load_variant(variant)
     pk = P.pack
-    theta_true = pk.theta_touch + dxp_m / (pk.R_b * math.tan(pk.alpha))
-    P = dataclasses.replace(P, pack=dataclasses.replace(pk, theta_touch=theta_true))
-    b = InProcessBench("launch", variant="brdct", params=P)
+    if variant == "brdct":
+        q_true = pk.theta_touch + dxp_m / (pk.R_b * math.tan(pk.alpha))
+        pk = dataclasses.replace(pk, theta_touch=q_true)
+    else:
+        q_true = pk.xp_touch + dxp_m
+        pk = dataclasses.replace(pk, xp_touch=q_true)
+    P = dataclasses.replace(P, pack=pk)
+    b = InProcessBench("launch", variant=variant, params=P)
     p = b.plant.bench
     rows = []
     try:
@@ -44,23 +51,25 @@ def _launch_with_touch_shift(dxp_m: float):
     a = np.array(rows)
     tr = dict(zip(("time_s", "w_ps", "w_c1", "w_v", "T_c1", "stuck1"), a.T))
     fig = analyse_drive_away(tr, p.params.drivetrain.wheel_radius, summary["shift_start_s"])
-    return summary, fig, tpa, theta_true
+    return summary, fig, tpa, q_true
 
 
-@pytest.mark.parametrize("dxp_m", [0.5e-3, -0.4e-3])
-def test_launch_learns_a_shifted_touch_point_and_locks_up(dxp_m):
-    summary, fig, tpa, theta_true = _launch_with_touch_shift(dxp_m)
+@pytest.mark.parametrize("variant,dxp_m", [("brdct", 0.5e-3), ("brdct", -0.4e-3),
+                                           ("conventional", 0.5e-3), ("conventional", -0.4e-3)])
+def test_launch_learns_a_shifted_touch_point_and_locks_up(variant, dxp_m):
+    summary, fig, tpa, theta_true = _launch_with_touch_shift(dxp_m, variant)
     e = tpa.est[0]
+    c = e.maps.compression_per_q          # plate travel per pack coordinate
     err0 = e.q_touch_cal - theta_true
-    # the firmware started with its calibration, far outside the +-0.2 mm tolerance's worth of error
-    assert abs(err0) > 0.003
+    # the firmware started with its calibration, twice the +-0.2 mm tolerance and more away
+    assert abs(err0) * c > 0.39e-3
     assert summary["success"], summary["reason"]
     assert "FAULT_SAFE" not in summary["phases"]
     assert summary["phases"][-3:] == ["LAUNCH", "LOCKUP", "ENGAGED"]
     # learned: within 10 % of the initial error and within 50 um of plate travel (a quarter of the
     # +-0.2 mm tolerance; eq 15 and the PS balance agree to ~3-5 Nm, ~25 um of cushion travel)
     assert abs(e.maps.q_touch - theta_true) < 0.1 * abs(err0)
-    assert abs(e.maps.q_touch - theta_true) * e.maps.rb_tan < 50e-6
+    assert abs(e.maps.q_touch - theta_true) * c < 50e-6
     assert tpa.log and tpa.log[-1][1] == 1
     assert fig["lockup_jerk_mps3"] <= LOCKUP_JERK_LIMIT_MPS3
 
