@@ -37,7 +37,11 @@ really carries, N_bal = N_map(theta) + (T_bal - T_eq15) / (R_b tan a); its trave
 inverted cushion map, theta - N^-1(N_bal) / c, is the touch point (for N_bal <= 0 the touch point
 lies beyond theta: ``late_push_q`` past it). The clutch-1 map moves towards that estimate at most
 ``launch_rate_q_per_s`` (a continuous, slow change: the torque loop sees no step), bounded to
-``max_offset_q`` from the calibration, and each launch's net change is logged at its end.
+``max_offset_q`` from the calibration, and each launch's net change is logged at its end. The
+conventional pack has no eq 15, but its force sensor reads N + F_s (eq 10): N = F_a - F_s gives
+the same estimate without the balance. A kiss point met on the approach (the estimate above) is
+applied at once in LAUNCH (gain 1, launch deadband). The limits are given in the BR-DCT's
+theta_BR and converted to the other pack's coordinate by plate travel (``for_pack``).
 
 Per-tick ``update`` and ``update_launch`` are allocation-free; the log grows by one tuple per
 applied step.
@@ -72,7 +76,6 @@ class TouchPointAdaptationLimits:
     launch_deadband_q: float = 0.001    # eq 15 vs the balance agree to ~3-5 Nm (force-sensor part
                                         # friction): ~0.0005 rad; smaller offsets are left alone
     launch_filter_hz: float = 1.0       # estimate filter: below the shuffle, the map moves slowly
-
 
     def for_pack(self, compression_per_q: float) -> "TouchPointAdaptationLimits":
         """These limits for a pack whose coordinate q gives plate travel compression_per_q * q
@@ -219,7 +222,7 @@ class TouchPointAdaptation:
         if not self.launch_enabled:
             return
         lim = self.lim
-        a = 2.0 * 3.141592653589793 * lim.balance_filter_hz * dt
+        a = 2.0 * math.pi * lim.balance_filter_hz * dt
         if a > 1.0:
             a = 1.0
         if self._idle_primed:
@@ -272,7 +275,7 @@ class TouchPointAdaptation:
             q_est = q - m.compression_from_normal_force(n_bal) / m.compression_per_q
         else:
             q_est = q + lim.late_push_q
-        b = 2.0 * 3.141592653589793 * lim.launch_filter_hz * dt
+        b = 2.0 * math.pi * lim.launch_filter_hz * dt
         self.q_bal = q_est if self._q_bal_fresh else self.q_bal + (q_est - self.q_bal) * (b if b < 1.0 else 1.0)
         self._q_bal_fresh = False
         d = self.q_bal - m.q_touch
