@@ -6,10 +6,11 @@ Two stages, both a clutch torque target for the variant's own torque control
 1. *Launch torque*: the target follows ``T_L = max(creep_torque, launch_torque_margin * T_driver)``
    through a jerk-limited ramp (:meth:`LaunchController._rise`): its slope is limited to
    ``torque_rate_max`` and the slope itself changes at most by ``torque_rate_max / blend`` per
-   second, so the rise starts and ends with a ``blend``-long change of slope. The vehicle jerk
-   at the slip start is about slope * i1 / (r_w m): the slope limit bounds it, and a blend of
-   about one shuffle period excites the lightly damped shuffle mode little (a quintic over a
-   fixed time has 1.875 times the mean slope at its middle: for the same jerk it takes longer).
+   second, so the rise starts and ends with a ``blend``-long change of slope. The slope's own
+   vehicle jerk is slope * i1 / (r_w m) (~3.3 m/s^3 at 100 Nm/s); the rest of the slip-start
+   jerk is the lightly damped shuffle mode, excited by the rise: a blend of about one shuffle
+   period excites it little (a quintic over a fixed time has 1.875 times the mean slope at its
+   middle and its slope changes faster).
    While the vehicle rolls backwards (hill start, brake released at the pedal step, wheel
    speed below ``-ROLLBACK_WHEEL_RAD_S``), the slope limit is ``rollback_rate_max``: holding
    the vehicle on the hill comes before the comfort of the rise.
