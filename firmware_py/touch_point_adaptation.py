@@ -22,11 +22,39 @@ clutch is confirmed open and the phase is NEUTRAL or ENGAGED, so an engagement n
 map change. Every applied step is logged (``log``: tick, clutch, estimate, new q_touch) and
 counted; ``adapted`` tells the fault monitor to raise the TOUCH_POINT warning.
 
-Per-tick ``update`` is allocation-free; the log grows by one tuple per applied step.
+In LAUNCH (issue 11 sec 3: slow, torque-controlled engagements). The approach estimate above
+needs the clutch to pass the real kiss point; with the real touch point *later* than the map,
+the eq-15 torque loop stops short of it (eq 15 reads the map's N(theta) and reports the target
+torque) and the launch never ends. ``update_launch`` therefore checks eq 15 against the torque
+balance of the power-source shaft, the drive line's own torque measurement:
+
+    T_bal = T_ps - J_ps dw_ps/dt,       T_ps: the firmware's own torque request to the source
+
+valid only while the request has been steady for ``balance_settle_s`` (the engine's torque lag)
+and the source runs above the idle speed learned in NEUTRAL (an idle governor adds torque the TCU
+does not know below it). Eq 15 rearranged with T_bal for T_c gives the normal force the pack
+really carries, N_bal = N_map(theta) + (T_bal - T_eq15) / (R_b tan a); its travel through the
+inverted cushion map, theta - N^-1(N_bal) / c, is the touch point (for N_bal <= 0 the touch point
+lies beyond theta: ``late_push_q`` past it). The clutch-1 map moves towards that estimate at most
+``launch_rate_q_per_s`` (a continuous, slow change: the torque loop sees no step), bounded to
+``max_offset_q`` from the calibration, and each launch's net change is logged at its end. The
+conventional pack has no eq 15, but its force sensor reads N + F_s (eq 10): N = F_a - F_s gives
+the same estimate without the balance. A kiss point met on the approach (the estimate above) is
+applied at once in LAUNCH (gain 1, launch deadband). The limits are given in the BR-DCT's
+theta_BR and converted to the other pack's coordinate by plate travel (``for_pack``).
+
+Per-tick ``update`` and ``update_launch`` are allocation-free; the log grows by one tuple per
+applied step.
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
+
+#: the defaults' pack coordinate: theta_BR of the BR-DCT, plate travel x_p = R_b tan(a) theta_BR
+#: (Table 2: R_b 91 mm, a 30 deg); ``for_pack`` converts them to another pack's coordinate
+_DEFAULT_PLATE_M_PER_Q = 0.091 * math.tan(math.radians(30.0))
 
 
 @dataclass(frozen=True)
@@ -36,8 +64,30 @@ class TouchPointAdaptationLimits:
     min_approach_q: float = 0.004       # start the approach at least this far before q_touch [rad]
     gain: float = 0.7
     max_step_q: float = 0.003           # per engagement [rad]
-    max_offset_q: float = 0.008         # from the calibrated touch point [rad] (20 %)
+    max_offset_q: float = 0.012         # from the calibrated touch point [rad] (~0.63 mm of plate travel)
     deadband_q: float = 0.0004          # smaller changes are not applied [rad]
+    # LAUNCH torque-balance check (update_launch)
+    balance_settle_s: float = 0.3       # request steady this long: the engine's torque lag has settled
+    balance_filter_hz: float = 5.0      # PS acceleration / balance filter
+    idle_margin_rad_s: float = 2.0      # PS at least this above the learned idle speed
+    balance_min_model_Nm: float = 3.0   # eq 15 must claim at least this torque
+    late_push_q: float = 0.0005         # no torque felt: touch point beyond the travel by this [rad]
+    launch_rate_q_per_s: float = 0.01   # map change rate in LAUNCH [rad/s] (~80 Nm/s of eq-15 torque)
+    launch_deadband_q: float = 0.001    # eq 15 vs the balance agree to ~3-5 Nm (force-sensor part
+                                        # friction): ~0.0005 rad; smaller offsets are left alone
+    launch_filter_hz: float = 1.0       # estimate filter: below the shuffle, the map moves slowly
+
+    def for_pack(self, compression_per_q: float) -> "TouchPointAdaptationLimits":
+        """These limits for a pack whose coordinate q gives plate travel compression_per_q * q
+        (the same plate travels: the conventional pack's q is x_p itself)."""
+        f = _DEFAULT_PLATE_M_PER_Q / compression_per_q
+        if abs(f - 1.0) < 1e-9:
+            return self
+        return dataclasses.replace(
+            self, min_approach_q=self.min_approach_q * f, max_step_q=self.max_step_q * f,
+            max_offset_q=self.max_offset_q * f, deadband_q=self.deadband_q * f,
+            late_push_q=self.late_push_q * f, launch_rate_q_per_s=self.launch_rate_q_per_s * f,
+            launch_deadband_q=self.launch_deadband_q * f)
 
 
 class ClutchTouchPointEstimator:
@@ -56,6 +106,17 @@ class ClutchTouchPointEstimator:
         self.pending = maps.q_touch
         self.has_pending = False
         self.estimates = 0
+        self.launch_mode = False    # in LAUNCH: gain 1, no per-step limit (bounded by max_offset)
+        # eq 15 exists (ball ramp): the spring curve is F_s S / K; conventional (eq 10): F_s
+        self._ball_ramp = maps.has_mu_free
+
+    def _spring_curve(self, q: float) -> float:
+        """Pack-side actuator force of the open pack (N = 0) at q [N]: eq 15 with T_c = 0, N = 0
+        (ball ramp) or eq 10 with N = 0 (conventional)."""
+        m = self.maps
+        if self._ball_ramp:
+            return m.spring_force(q) * m.spring_arm(q) / m.force_arm(q)
+        return m.spring_force(q)
 
     def update(self, q: float, f_a: float) -> None:
         """One tick with the pack coordinate q [rad] and the pack-side force F_a [N]."""
@@ -63,10 +124,14 @@ class ClutchTouchPointEstimator:
         lim = self.lim
         if q < m.q_touch - lim.min_approach_q:
             self._armed = True
+        # the search window starts where the kiss point can be at all (calibration - max_offset):
+        # a kiss point further than min_approach_q before the map's is seen too (touch point
+        # earlier than the map: the launch's fast approach runs into it)
+        if q < self.q_touch_cal - lim.max_offset_q - lim.min_approach_q:
             self._count = 0
         elif self._armed:
             if q > self._q_prev:
-                excess = f_a - m.spring_force(q) * m.spring_arm(q) / m.force_arm(q)
+                excess = f_a - self._spring_curve(q)
                 if excess > lim.kiss_excess_N:
                     if self._count == 0:
                         self._q_first = q
@@ -82,15 +147,22 @@ class ClutchTouchPointEstimator:
         m = self.maps
         lim = self.lim
         # travel the cushion needs for the threshold excess: N (R_b tan a - mu R_c) / K = excess
-        n_thr = lim.kiss_excess_N * m.force_arm(q) / (m.rb_tan - self.mu_model * m.R_c)
+        # (ball ramp, eq 8 slipping); N = excess on the conventional pack (eq 10, no mu)
+        if self._ball_ramp:
+            n_thr = lim.kiss_excess_N * m.force_arm(q) / (m.rb_tan - self.mu_model * m.R_c)
+        else:
+            n_thr = lim.kiss_excess_N
         est = q_detect - m.compression_from_normal_force(n_thr) / m.compression_per_q
         self.estimate = est
         self.estimates += 1
-        step = lim.gain * (est - m.q_touch)
-        if step > lim.max_step_q:
-            step = lim.max_step_q
-        elif step < -lim.max_step_q:
-            step = -lim.max_step_q
+        if self.launch_mode:
+            step = est - m.q_touch
+        else:
+            step = lim.gain * (est - m.q_touch)
+            if step > lim.max_step_q:
+                step = lim.max_step_q
+            elif step < -lim.max_step_q:
+                step = -lim.max_step_q
         new = m.q_touch + step
         hi = self.q_touch_cal + lim.max_offset_q
         lo = self.q_touch_cal - lim.max_offset_q
@@ -99,7 +171,8 @@ class ClutchTouchPointEstimator:
         elif new < lo:
             new = lo
         d = new - m.q_touch
-        if d > lim.deadband_q or d < -lim.deadband_q:
+        db = lim.launch_deadband_q if self.launch_mode else lim.deadband_q
+        if d > db or d < -db:
             self.pending = new
             self.has_pending = True
 
@@ -112,8 +185,11 @@ class TouchPointAdaptation:
 
     def __init__(self, obs1, obs2, controllers1, controllers2, mu_model: float,
                  limits: TouchPointAdaptationLimits | None = None, enabled: bool = True):
-        lim = limits or TouchPointAdaptationLimits()
+        lim = limits or TouchPointAdaptationLimits().for_pack(obs1.maps.compression_per_q)
+        # between shifts: the ball-ramp pack only (the conventional pack's step application was
+        # never validated on the shift scenarios); in LAUNCH: both packs (update_launch)
         self.enabled = enabled and obs1.has_mu_free
+        self.launch_enabled = enabled
         self.obs = (obs1, obs2)
         self.ctrls = (tuple(controllers1), tuple(controllers2))
         self.est = (ClutchTouchPointEstimator(obs1.maps, mu_model, lim),
@@ -121,11 +197,117 @@ class TouchPointAdaptation:
         self.log: list = []
         self.applied = 0
         self.adapted = False        # a step was applied this tick (fault monitor warning)
+        self.lim = lim
+        # LAUNCH torque-balance state (clutch 1, the launch clutch)
+        self.w_idle = 0.0           # PS speed learned in NEUTRAL with zero request [rad/s]
+        self._idle_primed = False
+        self._w_prev = 0.0
+        self._a_ps = 0.0
+        self._T_req_prev = 0.0
+        self._steady_s = 0.0
+        self.T_bal = 0.0            # PS-shaft torque balance [Nm] (filtered)
+        self.q_bal = 0.0            # touch point from the balance [rad] (filtered)
+        self.balance_valid = False
+        self._launching = False
+        self._q_launch0 = 0.0
+        self.launch_changes = 0     # launches that moved the clutch-1 map
+        self._q_bal_fresh = True
+        self._moving = False        # tracking the balance estimate (this launch)
+
+    def update_launch(self, launching: bool, idle: bool, w_ps: float, T_req: float,
+                      J_ps: float, dt: float, tick: int) -> None:
+        """One tick of the LAUNCH torque-balance check (module doc), after ``update``.
+        ``launching``: phase LAUNCH; ``idle``: phase NEUTRAL (the idle speed is learned there
+        while the request is zero); w_ps [rad/s]; T_req: this tick's PS torque request [Nm]."""
+        if not self.launch_enabled:
+            return
+        lim = self.lim
+        a = 2.0 * math.pi * lim.balance_filter_hz * dt
+        if a > 1.0:
+            a = 1.0
+        if self._idle_primed:
+            self._a_ps += ((w_ps - self._w_prev) / dt - self._a_ps) * a
+        self._idle_primed = True
+        self._w_prev = w_ps
+        dT = T_req - self._T_req_prev
+        self._T_req_prev = T_req
+        self._steady_s = 0.0 if (dT > 0.05 or dT < -0.05) else self._steady_s + dt
+        if idle and -0.05 < T_req < 0.05:
+            self.w_idle += (w_ps - self.w_idle) * a if self.w_idle > 0.0 else w_ps
+        e = self.est[0]
+        m = e.maps
+        e.launch_mode = launching
+        if not launching:
+            if self._launching:
+                self._launching = False
+                if m.q_touch != self._q_launch0:
+                    self.launch_changes += 1
+                    self.log.append((tick, 1, self.q_bal, m.q_touch))
+            self.balance_valid = False
+            return
+        if not self._launching:
+            self._launching = True
+            self._q_launch0 = m.q_touch
+            self._q_bal_fresh = True
+            self._moving = False
+            self.T_bal = T_req - J_ps * self._a_ps
+        self.T_bal += (T_req - J_ps * self._a_ps - self.T_bal) * a
+        if e.has_pending:
+            # the approach crossed the real kiss point before the map's (touch point earlier):
+            # in LAUNCH the engagement cannot wait for the end of the shift
+            self._apply(0, tick)
+        o = self.obs[0]
+        q = o.theta_br
+        if e._ball_ramp:
+            t_model = o.T_mufree
+            valid = (self._steady_s > lim.balance_settle_s and self.w_idle > 0.0
+                     and w_ps > self.w_idle + lim.idle_margin_rad_s and t_model > lim.balance_min_model_Nm)
+            # eq 15 with T_bal for T_c, solved for N
+            n_bal = o.N + (self.T_bal - t_model) / m.rb_tan
+        else:
+            # eq 10: the force sensor measures N + F_s; valid once the map claims contact
+            valid = o.N > o.N_min
+            n_bal = o.F_a - o.F_s
+        self.balance_valid = valid
+        if not valid:
+            return
+        if n_bal > 0.0:
+            q_est = q - m.compression_from_normal_force(n_bal) / m.compression_per_q
+        else:
+            q_est = q + lim.late_push_q
+        b = 2.0 * math.pi * lim.launch_filter_hz * dt
+        self.q_bal = q_est if self._q_bal_fresh else self.q_bal + (q_est - self.q_bal) * (b if b < 1.0 else 1.0)
+        self._q_bal_fresh = False
+        d = self.q_bal - m.q_touch
+        # a nominal pack's launch leaves the map alone (eq 15 and the balance within the deadband)
+        db = lim.launch_deadband_q
+        if not self._moving:
+            if -db < d < db:
+                return
+            # once the balance has shown a real offset, it is tracked for the rest of this launch
+            # (a stop inside the deadband would leave ~8 Nm of eq-15 error: a long, hot slip)
+            self._moving = True
+        step = lim.launch_rate_q_per_s * dt
+        if d > step:
+            d = step
+        elif d < -step:
+            d = -step
+        new = m.q_touch + d
+        hi = e.q_touch_cal + lim.max_offset_q
+        lo = e.q_touch_cal - lim.max_offset_q
+        if new > hi:
+            new = hi
+        elif new < lo:
+            new = lo
+        if new != m.q_touch:
+            self._set_q_touch(0, new)
 
     def update(self, tick: int, between_shifts: bool, open1: bool, open2: bool) -> None:
         """One tick after the observers' update."""
         self.adapted = False
         if not self.enabled:
+            if self.launch_enabled and self.est[0].launch_mode:
+                self.est[0].update(self.obs[0].theta_br, self.obs[0].F_a)
             return
         o1 = self.obs[0]
         o2 = self.obs[1]
@@ -139,13 +321,17 @@ class TouchPointAdaptation:
             if e2.has_pending and open2:
                 self._apply(1, tick)
 
-    def _apply(self, k: int, tick: int) -> None:
-        e = self.est[k]
-        m = e.maps
-        m.q_touch = e.pending
-        m.x_r_touch = e.pending * m.release_travel_per_q
+    def _set_q_touch(self, k: int, q: float) -> None:
+        """Move clutch k's map (shared by observer and loops) and the loops' cached touch travel."""
+        m = self.est[k].maps
+        m.q_touch = q
+        m.x_r_touch = q * m.release_travel_per_q
         for c in self.ctrls[k]:
             c.x_touch = m.x_r_touch
+
+    def _apply(self, k: int, tick: int) -> None:
+        e = self.est[k]
+        self._set_q_touch(k, e.pending)
         e.has_pending = False
         self.applied += 1
         self.adapted = True
