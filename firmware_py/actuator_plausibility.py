@@ -55,6 +55,8 @@ class ActuatorPlausibility:
         self.tol_rel = fd.encoder_force_tol_rel
         self.tol_N = fd.encoder_force_tol_N
         self.encoder_ticks = fd.encoder_force_ticks
+        # the pack as built (end-of-line identification): wear only moves the touch point later
+        self.q_touch_new = (cal.touch_point_q(1), cal.touch_point_q(2))
         self.net_rel = fd.seize_net_force_rel
         self.net_N = fd.seize_net_force_N + a.coulomb_friction_N
         self.frozen_counts = fd.seize_frozen_counts
@@ -67,6 +69,7 @@ class ActuatorPlausibility:
         self.i_alpha = 1.0 - math.exp(-tick_s / a.current_loop_tau_s)
         self.v_residual_max = fd.encoder_speed_residual_m_per_s
         self.v_gain = tick_s / fd.encoder_observer_tau_s
+        self.stop_counts = fd.encoder_stop_counts
         self.fc = a.coulomb_friction_N
         self.c_v = a.viscous_friction_Ns_per_m
         # the loops never ask for more than the approach speed; above it (x1.2) the driver's
@@ -124,57 +127,85 @@ class ActuatorPlausibility:
             self.i_est[k] = 0.0
             self.net_force_N[k] = 0.0
         bad = self._encoder_force(k, obs, force_N)
-        if judged and enc > _ENDSTOP_COUNTS:
-            bad = self._encoder_speed(k, v_enc) or bad
-        else:
-            # on the end stop (or current unknown) the model restarts from the encoder
-            self.v_model[k] = v_enc
-            self.v_residual[k] = 0.0
+        bad = self._encoder_speed(k, v_enc, judged, enc <= self.stop_counts) or bad
         self.encoder_bad[k] = bad
         self._seize(k, obs, v_enc, judged, force_N)
 
     def _encoder_force(self, k: int, obs, force_N: float) -> bool:
+        """Force band at the encoder position (eq 8/12, eq 10 conventional). The band is an upper
+        bound, so it takes the earliest touch point the pack can have: the calibrated one of the
+        new pack (wear only moves the touch point later), or the adapted one if that is earlier.
+        The adaptation's kiss estimate is not trusted for this bound: near the self-locking mu
+        (R_b tan a / R_c = 0.567) the ball ramp carries a slipping clutch's normal force with
+        little actuator force, (R_b tan a - mu R_c) N / K, so at a physical mu of 0.45-0.5 the kiss
+        excess shows late and the estimate (backed out with the model mu) lands ~1 mrad behind the
+        real touch point; a band from there tripped on the healthy pack at its next engagement."""
         m = obs.maps
         q = obs.theta_br
-        if q <= m.q_touch and m.has_mu_free:
+        q_t = m.q_touch
+        q_new = self.q_touch_new[k]
+        if q_new < q_t:
+            q_t = q_new
+        if q <= q_t and m.has_mu_free:
             # below the touch point the fault monitor's zero-torque residual checks eq 15 (the
             # conventional pack has none: there the lever model F_a = F_s is this check's)
             self.excess_N[k] = 0.0
             return False
         f_hi = m.actuator_force_model(q, -self.mu_bound)       # eq 8/12 (eq 10 conventional)
+        if q_t < m.q_touch:
+            # the cushion force from the earlier touch point: N depends on q - q_touch only, and
+            # F_a is linear in N with dF_a/dN = (R_b tan a + mu_b R_c) / K (eq 12; 1 by eq 10)
+            dn = m.normal_force(q + (m.q_touch - q_t)) - m.normal_force(q)
+            if m.has_mu_free:
+                dn *= (m.rb_tan + self.mu_bound * m.R_c) / m.force_arm(q)
+            f_hi += dn
         f = m.force_lever * force_N                             # F_a at the pack from the raw reading
         e = f - f_hi - (self.tol_rel * (f if f >= 0.0 else -f) + self.tol_N)
         self.excess_N[k] = e
         return e > 0.0
 
-    def _encoder_speed(self, k: int, v_enc: float) -> bool:
+    def _encoder_speed(self, k: int, v_enc: float, judged: bool, on_stop: bool) -> bool:
         """Encoder speed against the screw's equation of motion m_eq dv/dt = k_F i - F - friction,
         integrated from the motor current and the measured force and pulled toward the encoder
         speed with ``encoder_observer_tau_s``. Lost pulses at a rate r [counts/s] shift the encoder
-        speed by r x travel per count at once (40 000 counts/s: 67 mm/s), which no force explains;
-        the residual decays with the time constant, so a 4-tick debounce sees it."""
-        v = self.v_model[k]
-        net = self.net_force_N[k]
-        fc = self.fc
-        if v > 0.0:
-            net -= fc + self.c_v * v
-        elif v < 0.0:
-            net += fc - self.c_v * v
-        elif -fc <= net <= fc:
-            net = 0.0                          # static friction holds
+        speed by r x travel per count at once (20 000 counts/s: 33 mm/s), which no force explains;
+        the residual decays with the time constant, so a 4-tick debounce sees it.
+
+        The retracted end stop (``on_stop``: the encoder at or below ``encoder_stop_counts``; count
+        0 is the stop) holds the screw with a reaction the firmware does not know, but only one
+        way: there the screw cannot move further back, so the model speed is at least 0. That is
+        also all that is known while the current is not (``judged`` False: open-loop retract, no
+        command): the model then takes the encoder's speed, except a backward one on the stop.
+        Without this, pulses lost while the screw rests on the stop (the on-coming clutch before
+        its engagement) entered the model speed with the restart, and from there on the model
+        carried the offset: the loss was never seen."""
+        if judged:
+            v = self.v_model[k]
+            net = self.net_force_N[k]
+            fc = self.fc
+            if v > 0.0:
+                net -= fc + self.c_v * v
+            elif v < 0.0:
+                net += fc - self.c_v * v
+            elif -fc <= net <= fc:
+                net = 0.0                          # static friction holds
+            else:
+                net -= fc if net > 0.0 else -fc
+            v_new = v + net * self.inv_m * self.dt
+            if (v > 0.0 and v_new < 0.0) or (v < 0.0 and v_new > 0.0):
+                v_new = 0.0                        # friction cannot reverse the motion
+            cap = self.v_cap
+            if v_new > cap:
+                v_new = cap
+            elif v_new < -cap:
+                v_new = -cap
         else:
-            net -= fc if net > 0.0 else -fc
-        v_new = v + net * self.inv_m * self.dt
-        if (v > 0.0 and v_new < 0.0) or (v < 0.0 and v_new > 0.0):
-            v_new = 0.0                        # friction cannot reverse the motion
-        cap = self.v_cap
-        if v_new > cap:
-            v_new = cap
-        elif v_new < -cap:
-            v_new = -cap
+            v_new = v_enc                          # current unknown: restart from the encoder
+        if on_stop and v_new < 0.0:
+            v_new = 0.0                            # the stop holds the screw
         r = v_enc - v_new
         self.v_residual[k] = r
-        self.v_model[k] = v_new + r * self.v_gain
+        self.v_model[k] = v_new + r * self.v_gain if judged else v_new
         # an encoder standing still against the model is the seize check's (a stuck screw and a
         # stuck encoder look alike there; the force tells them apart on a loaded pack)
         return (r > self.v_residual_max or r < -self.v_residual_max) and v_enc != 0.0

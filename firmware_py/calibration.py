@@ -233,6 +233,7 @@ class FaultDetectionCalibration:
     encoder_force_ticks: int           # debounce [ticks]
     encoder_speed_residual_m_per_s: float   # |encoder speed - current/force model speed| limit
     encoder_observer_tau_s: float      # correction time constant of that model speed
+    encoder_stop_counts: int           # encoder count at or below which the screw rests on the retracted stop
     seize_net_force_rel: float         # motor force - measured force above friction + this fraction of |F| ...
     seize_net_force_N: float           # ... + this [N] must move the actuator
     seize_travel_counts: float         # expected travel [encoder counts] with the encoder standing still
@@ -474,6 +475,7 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.positive("encoder_force_mu_bound", maximum=1.0), s.nonnegative("encoder_force_tol_rel", maximum=1.0),
         s.nonnegative("encoder_force_tol_N"), s.integer("encoder_force_ticks", minimum=1, maximum=200),
         s.positive("encoder_speed_residual_m_per_s"), s.positive("encoder_observer_tau_s"),
+        s.integer("encoder_stop_counts", minimum=0, maximum=200),
         s.nonnegative("seize_net_force_rel", maximum=1.0), s.nonnegative("seize_net_force_N"),
         s.positive("seize_travel_counts"), s.integer("seize_frozen_counts", minimum=0, maximum=100))
     s.finish()

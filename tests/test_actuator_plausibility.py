@@ -392,7 +392,9 @@ def test_model_speed_is_capped_where_the_driver_voltage_limit_is_unknown(sign):
     ctrl.current_cmd_A = sign * cal.actuator.current_limit_A
     cap = pl.v_cap
     step = sign * cap * TICK / pl.travel_per_count
-    x = 4000.0
+    # 120 ticks at the cap are ~6500 counts: backward from 7500 so as to stay off the retracted
+    # stop at count 0 (there the stop holds the model screw)
+    x = 4000.0 if sign > 0.0 else 7500.0
     for _ in range(120):
         x += step
         obs.update(int(round(x)), 0.0)
