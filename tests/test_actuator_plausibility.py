@@ -165,6 +165,117 @@ def test_invalid_sensors_clear_both_conditions():
     assert not pl.encoder_bad[0] and not pl.seized[0]
 
 
+def _from_stop(variant, ticks, open_ticks=0, net_N=400.0, lost_counts_per_tick=0.0, lost_from=0,
+               into_stop_ticks=0):
+    """A screw on the retracted end stop (count 0): ``open_ticks`` of open-loop retract (mode OPEN:
+    the current is unknown, the screw rests on the stop), then ``into_stop_ticks`` of closed-loop
+    current pushing it into the stop with 500 N (it stays), then a current that leaves ``net_N``
+    to push it off (a free screw with the model's Coulomb friction; the stop holds it at x >= 0).
+    The encoder loses ``lost_counts_per_tick`` from tick ``lost_from`` on. The force reading is the
+    return spring's (below the touch point). Returns the per-tick encoder_bad flags and pl."""
+    cal, obs, ctrl, pl = _parts(variant)
+    m = obs.maps
+    f = m.actuator_force_model(0.0, 0.0) / m.force_lever
+    fc = cal.actuator.coulomb_friction_N
+    x = v = lost = 0.0
+    flags = []
+    for t in range(ticks):
+        if t < open_ticks:
+            ctrl.mode = int(ActuatorMode.OPEN)
+            ctrl.current_cmd_A = 0.0
+        elif t < open_ticks + into_stop_ticks:
+            ctrl.mode = int(ActuatorMode.TORQUE)
+            ctrl.current_cmd_A = (f - 500.0) / pl.kF
+        else:
+            ctrl.mode = int(ActuatorMode.TORQUE)
+            ctrl.current_cmd_A = (f + net_N) / pl.kF
+            if net_N > fc:
+                v += (net_N - fc) / cal.actuator.equivalent_mass_kg * TICK
+                x += v * TICK
+        if t >= lost_from:
+            lost += lost_counts_per_tick
+        obs.update(int(math.floor(x / m.travel_per_count - lost)), f)
+        pl.update(0, obs, ctrl, True, True)
+        flags.append(pl.encoder_bad[0])
+    return flags, pl
+
+
+def _longest_run(flags):
+    best = run = 0
+    for b in flags:
+        run = run + 1 if b else 0
+        best = max(best, run)
+    return best
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("open_ticks", [0, 20], ids=["pushed-off-the-stop", "resting-open-loop"])
+def test_pulses_lost_on_the_retracted_stop_are_seen_at_once(variant, open_ticks):
+    """20 000 lost counts/s (10 per tick, 33 mm/s: the lowest rate the fault property test draws)
+    starting while the on-coming clutch's screw is on or just off its retracted stop (the phase
+    trigger of the launch and torque phases): the stop holds the screw one way, so an encoder
+    counting back below it (resting, current unknown) or a step of the encoder speed that no
+    force explains (pushed off, 15 counts up) is implausible at once, for longer than the
+    debounce. (Before: the model speed restarted from the encoder within 30 counts of the stop and
+    while the current was unknown, took the loss in, and never saw it: 37-69 ms by other checks.)"""
+    flags, pl = _from_stop(variant, 40, open_ticks=open_ticks, lost_counts_per_tick=10.0, lost_from=10)
+    assert not any(flags[:10])
+    assert flags[10], pl.v_residual[0]
+    assert _longest_run(flags[10:]) >= pl.encoder_ticks
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_a_screw_held_on_the_stop_and_pushed_off_it_is_plausible(variant):
+    """Healthy encoder: open-loop retract onto the stop, then 50 ms of current pushing the screw
+    into the stop (it does not move: the stop's reaction, which the model does not know, holds it
+    and the model speed stays at 0 instead of running backwards), then a push off the stop that
+    moves the screw as the current says: never a plausibility condition."""
+    flags, pl = _from_stop(variant, 260, open_ticks=20, into_stop_ticks=100)
+    assert not any(flags)
+    assert abs(pl.v_residual[0]) < pl.v_residual_max
+    assert pl.v_model[0] > 0.0
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_open_loop_retract_onto_the_stop_stays_below_the_debounce(variant):
+    """An open-loop retract (current unknown) arriving at 150 mm/s on the stop: at most the arrival
+    tick's encoder speed points into the stop; then it stands still. Shorter than the debounce."""
+    cal, obs, ctrl, pl = _parts(variant)
+    m = obs.maps
+    ctrl.mode = int(ActuatorMode.OPEN)
+    step = 0.15 * TICK / m.travel_per_count
+    x = 2000.0
+    flags = []
+    for _ in range(80):
+        x = max(0.0, x - step)
+        obs.update(int(round(x)), m.actuator_force_model(0.0, 0.0) / m.force_lever)
+        pl.update(0, obs, ctrl, True, True)
+        flags.append(pl.encoder_bad[0])
+    assert x == 0.0
+    assert _longest_run(flags) < pl.encoder_ticks, flags
+
+
+def test_force_band_takes_the_earliest_touch_point_when_the_adaptation_lands_late():
+    """The BR-DCT engages with negative torque (power-on down-shift: the largest actuator force at a
+    position) just past an adapted touch point that lies 1 mrad behind the real one (the kiss
+    estimate at a physical mu near 0.5, issue 11). The pack's force is that of the calibrated
+    touch point and passes: the band's upper bound takes the earliest touch point, and a pack
+    never touches earlier than as built (wear moves it later). With the adapted touch point alone
+    the same force is outside the band: that was the false code 31 of the down-shift."""
+    cal, obs, ctrl, pl = _parts("brdct")
+    m = obs.maps
+    q_cal = m.q_touch
+    enc = _count_of(obs, q_cal + 0.0012)
+    q_e = m.q_from_travel(enc * m.travel_per_count)
+    f = m.actuator_force_model(q_e, -cal.friction_model.mu_design_max) / m.force_lever
+    m.q_touch = q_cal + 0.001                  # the adaptation's late estimate
+    obs.update(enc, f)
+    pl.update(0, obs, ctrl, True, False)
+    assert not pl.encoder_bad[0], pl.excess_N[0]
+    # the adapted band alone (same position, same force) is exceeded: that was the false trip
+    assert f * m.force_lever > m.actuator_force_model(q_e, -pl.mu_bound) * (1.0 + pl.tol_rel) + pl.tol_N
+
+
 # --- seized actuator -----------------------------------------------------------------------
 def _hold(variant, net_N, ticks, enc_step=0, mode=ActuatorMode.TORQUE, commanding=True, velocity=0.0):
     """Hold the encoder (or step it by enc_step counts per tick) at an engaged position with a
