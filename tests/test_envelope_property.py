@@ -27,11 +27,11 @@ from hypothesis import strategies as st
 from tools.analysis.envelope import run_cell
 
 MU_LO, MU_HI = 0.3, 0.5           # the paper's design range (sec 2.3)
-#: the draws stop at this mu: above it the BR-DCT's power-on down-shift ends in FAULT_SAFE code 31
-#: (FAULT_ENC_FORCE1) on this firmware: at mu 0.49-0.50 (brdct envelope, docs/experiments.md) and,
-#: found by this test, at mu 0.449 (137 degC, MuModelError -0.28). That gap is pinned by the strict
-#: xfails below, which fail as soon as it is closed (then raise MU_DRAW_HI to MU_HI - 0.01)
-MU_DRAW_HI = 0.40
+#: the draws stop this far below the top of the range, so that the interpolated scale lands inside
+#: it. (Up to 0.40 before: above, the BR-DCT's power-on down-shift ended in FAULT_SAFE code 31, the
+#: force band at an adapted touch point that the kiss estimate put ~1 mrad late at high mu; the band
+#: now takes the earliest touch point, docs/faults.md. The two cells that showed it are pinned below.)
+MU_DRAW_HI = MU_HI - 0.01
 E_MAX = 0.4                       # issue 11: MuModelError in [-0.4, +0.4]
 #: bench mu at the shift start at scale 1 (brdct envelope, coarse grid): (degC, mu)
 MU_AT_SCALE_1 = ((40.0, 0.381), (160.0, 0.358))
@@ -102,13 +102,13 @@ def test_shift_far_below_the_envelope_reaches_the_safe_state(case):
     _check_outside(case)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="open: BR-DCT down-shift at mu ~0.49-0.5 ends in code 31 (FAULT_ENC_FORCE1)")
 @pytest.mark.parametrize("case", [("downshift", "brdct", 0.0, 0.49, 40.0),
                                   ("downshift", "brdct", -0.28, 0.456, 137.0)],
                          ids=["mu0.49-40C", "mu0.45-137C-found-by-hypothesis"])
 def test_brdct_downshift_at_the_top_of_the_design_range_completes(case):
-    """The BR-DCT down-shift near the top of the design range (known to fail today: code 31)."""
+    """The BR-DCT down-shift near the top of the design range completes. Both cells ended in code 31
+    (FAULT_ENC_FORCE1) before: the launch's kiss estimate at mu 0.45-0.48 moved clutch 1's touch
+    point ~1 mrad late, and the force band from there tripped when clutch 1 engaged again."""
     _check_inside(case)
 
 
