@@ -109,6 +109,8 @@ class ActuatorPlausibility:
             force_N = obs.F_measured
         enc = obs.encoder_count
         v_enc = (enc - self.enc_prev[k]) * self.travel_per_count / self.dt if self.have_prev[k] else 0.0
+        # the screw rested on the retracted stop at the last tick (count 0 is the stop)
+        on_stop = self.have_prev[k] and self.enc_prev[k] <= self.stop_counts
         self.enc_prev[k] = enc
         judged = commanding and ctrl.mode != _OPEN and self.have_prev[k]
         self.have_prev[k] = True
@@ -127,7 +129,7 @@ class ActuatorPlausibility:
             self.i_est[k] = 0.0
             self.net_force_N[k] = 0.0
         bad = self._encoder_force(k, obs, force_N)
-        bad = self._encoder_speed(k, v_enc, judged, enc <= self.stop_counts) or bad
+        bad = self._encoder_speed(k, v_enc, judged, on_stop) or bad
         self.encoder_bad[k] = bad
         self._seize(k, obs, v_enc, judged, force_N)
 
@@ -171,9 +173,10 @@ class ActuatorPlausibility:
         speed by r x travel per count at once (20 000 counts/s: 33 mm/s), which no force explains;
         the residual decays with the time constant, so a 4-tick debounce sees it.
 
-        The retracted end stop (``on_stop``: the encoder at or below ``encoder_stop_counts``; count
-        0 is the stop) holds the screw with a reaction the firmware does not know, but only one
-        way: there the screw cannot move further back, so the model speed is at least 0. That is
+        The retracted end stop (``on_stop``: the encoder was at or below ``encoder_stop_counts`` at
+        the last tick; count 0 is the stop) holds the screw with a reaction the firmware does not
+        know, but only one way: a screw on the stop cannot move further back, so the model speed is
+        at least 0 (a screw arriving at the stop was above it at the last tick: not clamped). That is
         also all that is known while the current is not (``judged`` False: open-loop retract, no
         command): the model then takes the encoder's speed, except a backward one on the stop.
         Without this, pulses lost while the screw rests on the stop (the on-coming clutch before

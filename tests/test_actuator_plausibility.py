@@ -237,9 +237,10 @@ def test_a_screw_held_on_the_stop_and_pushed_off_it_is_plausible(variant):
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-def test_open_loop_retract_onto_the_stop_stays_below_the_debounce(variant):
-    """An open-loop retract (current unknown) arriving at 150 mm/s on the stop: at most the arrival
-    tick's encoder speed points into the stop; then it stands still. Shorter than the debounce."""
+def test_open_loop_retract_arriving_on_the_stop_is_plausible(variant):
+    """An open-loop retract (current unknown) arriving at 150 mm/s on the stop: the screw was above
+    the stop until the tick it arrives, so its backward speed then is real motion; on the stop it
+    stands still. Never a plausibility condition."""
     cal, obs, ctrl, pl = _parts(variant)
     m = obs.maps
     ctrl.mode = int(ActuatorMode.OPEN)
@@ -252,7 +253,7 @@ def test_open_loop_retract_onto_the_stop_stays_below_the_debounce(variant):
         pl.update(0, obs, ctrl, True, True)
         flags.append(pl.encoder_bad[0])
     assert x == 0.0
-    assert _longest_run(flags) < pl.encoder_ticks, flags
+    assert not any(flags), flags
 
 
 def test_force_band_takes_the_earliest_touch_point_when_the_adaptation_lands_late():
