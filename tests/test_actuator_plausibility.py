@@ -471,6 +471,8 @@ def _raw(variant="brdct"):
     ("encoder_force_mu_bound", 0.4, "mu_design_max"),
     ("encoder_force_mu_bound", 1.5, "encoder_force_mu_bound"),
     ("encoder_force_ticks", 0, "encoder_force_ticks"),
+    ("encoder_stop_counts", -1, "encoder_stop_counts"),
+    ("encoder_stop_counts", 2.5, "encoder_stop_counts"),
     ("seize_travel_counts", 0.0, "seize_travel_counts"),
     ("seize_net_force_N", -1.0, "seize_net_force_N"),
 ])
