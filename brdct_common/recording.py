@@ -591,8 +591,8 @@ class RecordingBus:
 class SignalRecorder:
     """Columnar CSV of decoded signals: header ``time_s,<columns...>``, one row per sample.
 
-    Per row the caller fills a preallocated list of floats (``recorder.row``, or any
-    sequence of the same length) with ``row[0] = time_s`` and the columns in order, then calls
+    Per row the caller fills a preallocated row (``recorder.row``, a C-double ``array``, or any
+    sequence of floats of the same length) with ``row[0] = time_s`` and the columns in order, then calls
     :meth:`append`. Rows are copied into a fixed-size in-memory chunk of C doubles (no
     allocation per row) and formatted (``%.17g``, bit-exact) in small batches, never all at
     once in one tick:
@@ -635,7 +635,9 @@ class SignalRecorder:
         self.width = len(names)
         self.chunk_rows = int(chunk_rows)
         self.drain_rows = int(drain_rows)
-        self.row = [0.0] * self.width
+        # C doubles: append copies this row into the chunk with one memcpy (slice assignment of
+        # an array of the same type) instead of a Python loop over every value
+        self.row = array.array("d", bytes(8 * self.width))
         self._row_fmt = ",".join(["%.17g"] * self.width) + "\n"
         # C doubles, so a stored row keeps no Python float objects alive (allocation-free).
         # Two chunks: the one being filled, and a full one whose rows are still being written.
@@ -653,13 +655,17 @@ class SignalRecorder:
 
     def append(self, row: Sequence[float]) -> None:
         """Copy one row (``time_s`` first, then the columns; exactly ``width`` floats) into the chunk."""
-        if len(row) != self.width:
-            raise ValueError(f"SignalRecorder.append: row has {len(row)} values, expected {self.width} ({', '.join(self.columns)})")
-        chunk = self._chunk
-        k = self._fill * self.width
-        for value in row:
-            chunk[k] = value
-            k += 1
+        w = self.width
+        k = self._fill * w
+        if row is self.row:
+            self._chunk[k:k + w] = row     # own array: same width and type, one memcpy
+        else:
+            if len(row) != w:
+                raise ValueError(f"SignalRecorder.append: row has {len(row)} values, expected {w} ({', '.join(self.columns)})")
+            chunk = self._chunk
+            for value in row:
+                chunk[k] = value
+                k += 1
         self._fill += 1
         if self._fill == self.chunk_rows:
             self._hand_over()

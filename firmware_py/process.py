@@ -117,6 +117,11 @@ class TcuProcess:
         self.signals.append(row)
 
     def _one_tick(self, t: float, tick: int, lateness: float) -> None:
+        self._log(t, self._compute_tick(t, tick, lateness))
+
+    def _compute_tick(self, t: float, tick: int, lateness: float) -> float:
+        """The tick up to its frames (the lockstep loop answers then, and logs while the plant
+        steps); returns its compute time [s] for :meth:`_log`."""
         t0 = time.perf_counter()
         self.node.rx.check_timeouts(t)
         self.app.tick(t)
@@ -133,7 +138,7 @@ class TcuProcess:
             st.compute_max_s = compute
         if lateness > st.lateness_max_s:
             st.lateness_max_s = lateness
-        self._log(t, compute)
+        return compute
 
     def run(self) -> dict:
         cfg = self.cfg
@@ -154,8 +159,11 @@ class TcuProcess:
                         break
                     tick = node.last_plant_tick
                     t = tick * dt
-                    self._one_tick(t, tick, 0.0)
+                    compute = self._compute_tick(t, tick, 0.0)
                     node.send_tcu_done(tick, t)
+                    # the log reads only this tick's state: written while the plant steps,
+                    # off the round trip (same row, same events)
+                    self._log(t, compute)
                     expected = tick + 1
                     ticks += 1
             else:

@@ -42,4 +42,25 @@ def capacities(pack, x_r: float, F_a: float, N: float, mu: float) -> tuple[float
     return pos, neg, clamp
 
 
-__all__ = ["capacities"]
+def capacities_into(out, k: int, pack, x_r: float, F_a: float, N: float, mu: float) -> None:
+    """:func:`capacities` written to ``out[k]``, ``out[k + 1]``, ``out[k + 2]`` (the truth
+    recording's row, per plant tick: no tuple per call). Same arithmetic, same values."""
+    clamp = mu * pack.R_c * N
+    out[k + 2] = clamp
+    if pack.variant != "brdct":
+        out[k] = clamp
+        out[k + 1] = clamp
+        return
+    theta = pack.theta_br(x_r)
+    drive = F_a * pack.force_arm(theta) - pack.spring_force(theta) * pack.spring_arm(theta)
+    if drive <= 0.0:
+        out[k] = 0.0
+        out[k + 1] = 0.0
+        return
+    mrc = mu * pack.R_c
+    den_pos = pack.rb_tan - mrc
+    out[k] = mrc * drive / den_pos if den_pos > 0.0 else math.inf
+    out[k + 1] = mrc * drive / (pack.rb_tan + mrc)
+
+
+__all__ = ["capacities", "capacities_into"]

@@ -21,7 +21,7 @@ from brdct_common.realtime import StallLog
 from brdct_common.recording import SignalRecorder
 
 from .bench import ACT_CURRENT, ACT_HOLD, ACT_RETRACT, Bench, PS_OFF, PS_SPEED, PS_TORQUE
-from .clutch_capacity import capacities
+from .clutch_capacity import capacities_into
 from .scenarios import FirmwareView, Scenario
 from .sensors import BenchSensors
 
@@ -91,9 +91,9 @@ class PlantProcess:
                                        "C1_MuEst", "C2_MuEst")]
         self.ix_gear = (self.c_gear.index("Shaft1_Preselect"), self.c_gear.index("Shaft2_Preselect"))
         self._t_c0 = 0.0
+        self._deferred_t = None        # time of a truth row whose state part is still to record
         self.t_wall0 = 0.0
         self.truth = None
-        self._row = [0.0] * len(TRUTH_COLUMNS)
         if config.out_dir is not None and config.record_truth:
             self.truth = SignalRecorder(Path(config.out_dir) / "plant_truth.csv", TRUTH_COLUMNS)
             node.idle_work.append(self.truth.write_pending)   # rows formatted in the slack
@@ -224,25 +224,71 @@ class PlantProcess:
     def _record(self, t: float) -> None:
         if self.truth is None:
             return
-        b = self.bench
+        self._record_sensors()
+        self._record_state(t)
+
+    def _record_sensors(self) -> None:
+        """The truth row's sensor columns: this tick's samples (begin_tick), which the next
+        begin_tick overwrites."""
         s = self.sensors
-        r = self._row
+        r = self.truth.row
+        f_true = s.force_true
+        lev = self.bench.pack.p.force_sensor_lever
+        r[16] = f_true[0] * lev
+        r[17] = f_true[1] * lev
+        r[18] = s.force[0]
+        r[19] = s.force[1]
+
+    def _record_state(self, t: float) -> None:
+        """The rest of the truth row (bench state after the step, the firmware's last status)
+        and the append. Valid until the next step / the next drain of the firmware's frames."""
+        truth = self.truth
+        b = self.bench
+        r = truth.row          # C doubles, TRUTH_COLUMNS order; filled in place (no tuple per tick)
         fv = self.c_fw.values
         ixf = self.ix_fw
-        vals = (t, b.w_ps, b.i1 * b.w_d, b.i2 * b.w_d, b.w_v, b.T_ps, b.T_c1, b.T_c2, b.T_d, b.T_v,
-                b.N1, b.N2, b.mu1, b.mu2, b.act1.x, b.act2.x, s.force_true[0] * b.pack.p.force_sensor_lever,
-                s.force_true[1] * b.pack.p.force_sensor_lever, s.force[0], s.force[1], b.temp1, b.temp2,
-                1.0 if b.stuck1 else 0.0, 1.0 if b.stuck2 else 0.0, b.act1.current_cmd, b.act2.current_cmd,
-                fv[ixf[0]], fv[ixf[1]], fv[ixf[4]], fv[ixf[5]], fv[ixf[6]], fv[ixf[7]], fv[ixf[8]], fv[ixf[9]],
-                fv[ixf[3]], b.thermal1.T_s, b.thermal2.T_s, b.thermal1.T_b, b.thermal2.T_b)
-        r[:len(vals)] = vals
-        lev = b.pack.p.force_sensor_lever
-        k = len(vals)
-        for act, n, fric, temp, f_true in ((b.act1, b.N1, b.friction1, b.temp1, s.force_true[0]),
-                                          (b.act2, b.N2, b.friction2, b.temp2, s.force_true[1])):
-            r[k], r[k + 1], r[k + 2] = capacities(b.pack, act.x, f_true * lev, n, fric.static(temp, n))
-            k += 3
-        self.truth.append(r)
+        f_true_1 = r[16]
+        f_true_2 = r[17]
+        act1 = b.act1
+        act2 = b.act2
+        r[0] = t
+        r[1] = b.w_ps
+        r[2] = b.i1 * b.w_d
+        r[3] = b.i2 * b.w_d
+        r[4] = b.w_v
+        r[5] = b.T_ps
+        r[6] = b.T_c1
+        r[7] = b.T_c2
+        r[8] = b.T_d
+        r[9] = b.T_v
+        r[10] = b.N1
+        r[11] = b.N2
+        r[12] = b.mu1
+        r[13] = b.mu2
+        r[14] = act1.x
+        r[15] = act2.x
+        r[20] = b.temp1
+        r[21] = b.temp2
+        r[22] = 1.0 if b.stuck1 else 0.0
+        r[23] = 1.0 if b.stuck2 else 0.0
+        r[24] = act1.current_cmd
+        r[25] = act2.current_cmd
+        r[26] = fv[ixf[0]]
+        r[27] = fv[ixf[1]]
+        r[28] = fv[ixf[4]]
+        r[29] = fv[ixf[5]]
+        r[30] = fv[ixf[6]]
+        r[31] = fv[ixf[7]]
+        r[32] = fv[ixf[8]]
+        r[33] = fv[ixf[9]]
+        r[34] = fv[ixf[3]]
+        r[35] = b.thermal1.T_s
+        r[36] = b.thermal2.T_s
+        r[37] = b.thermal1.T_b
+        r[38] = b.thermal2.T_b
+        capacities_into(r, 39, b.pack, act1.x, f_true_1, b.N1, b.friction1.static(b.temp1, b.N1))
+        capacities_into(r, 42, b.pack, act2.x, f_true_2, b.N2, b.friction2.static(b.temp2, b.N2))
+        truth.append(r)
 
     # ------------------------------------------------------------------------------------
     def begin_tick(self, tick: int) -> bool:
@@ -256,8 +302,11 @@ class PlantProcess:
         self._send_periodic(tick, t)
         return self.scenario.finished
 
-    def end_tick(self, tick: int, lateness_s: float = 0.0) -> None:
-        """Second half: take the firmware's commands and advance the physics by one tick."""
+    def end_tick(self, tick: int, lateness_s: float = 0.0, defer_record: bool = False) -> None:
+        """Second half: take the firmware's commands and advance the physics by one tick.
+        ``defer_record``: leave the truth row's state part to :meth:`record_deferred`, which
+        the caller runs after the next tick's frames are out (lockstep: while the firmware
+        computes), before it drains the firmware's next answer; the row is the same."""
         b = self.bench
         t = b.t
         self.node.rx.check_timeouts(t)
@@ -268,8 +317,19 @@ class PlantProcess:
             self.fault_schedule.update(t, b, self.sensors, self.fw)
         self.scenario.update(t, b, self.fw)
         b.step()
-        self._record(t)
+        if defer_record and self.truth is not None:
+            self._record_sensors()
+            self._deferred_t = t
+        else:
+            self._record(t)
         self.monitor.record(time.perf_counter() - self._t_c0, lateness_s)
+
+    def record_deferred(self) -> None:
+        """The truth row end_tick(defer_record=True) left, if any (see there)."""
+        t = self._deferred_t
+        if t is not None:
+            self._deferred_t = None
+            self._record_state(t)
 
     def run(self, progress=None) -> dict:
         """Run the scenario to its end; returns a summary dict. Always flushes recordings."""
@@ -290,6 +350,9 @@ class PlantProcess:
                 w0 = perf()
                 if lockstep or stop:          # lockstep frames never load the real-time bus
                     node.send_plant_tick(tick, t, stop)
+                # last tick's truth row, while the firmware computes this one (lockstep): off
+                # the round trip; before the wait drains the firmware's new status frame
+                self.record_deferred()
                 if stop:
                     break
                 if lockstep:
@@ -302,7 +365,7 @@ class PlantProcess:
                         self.lockstep_wait_s += perf() - w0
                 else:
                     node.drain(t)
-                self.end_tick(tick, 0.0 if lockstep else clock.last_lateness_s)
+                self.end_tick(tick, 0.0 if lockstep else clock.last_lateness_s, defer_record=lockstep)
                 tick += 1
                 if progress is not None and tick % 200 == 0:
                     progress(t, self.scenario)
@@ -317,6 +380,7 @@ class PlantProcess:
             self.mode = PLANT_FAULT
         finally:
             if self.truth is not None:
+                self.record_deferred()        # an error between end_tick and the next send
                 self.truth.close()
         return self.finish(tick, error, time.monotonic() - t_wall0)
 

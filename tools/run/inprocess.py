@@ -75,5 +75,9 @@ class InProcessBench:
         return self.plant.finish(self.tick, None, 0.0)
 
     def close(self) -> None:
+        # the firmware's signal recording: format and write its last rows (TcuProcess.run does
+        # this on its own exit path; in process nobody else closes it)
+        if self.fw.signals is not None:
+            self.fw.signals.close()
         self.plant_node.close()
         self.fw_node.close()
