@@ -7,7 +7,7 @@ recorded value unchanged.
 
 Digested per run (SHA-256): ``plant_truth.csv`` whole; ``firmware_signals.csv`` without its
 ``compute_us`` column (a wall-clock figure); ``plant_summary.json`` without its wall-clock keys
-(``TIMING_KEYS``) and the parameter file's path. Runs: ``RUNS`` (every shift experiment and the
+(``TIMING_KEYS``) and the parameter file's path; two-process runs also ``firmware_events.jsonl``. Runs: ``RUNS`` (every shift experiment and the
 drive-away launch, both variants), each to its end. A digest is a fingerprint of this checkout's
 behaviour, not a checked-in expectation: other behaviour changes legitimately change it, so
 record the reference on the base commit in the same session.
@@ -27,7 +27,8 @@ RUNS = tuple((sc, var) for sc in ("upshift-validation", "tieup", "downshift", "l
              for var in ("brdct", "conventional"))
 TIMING_COLUMNS = ("compute_us",)
 TIMING_KEYS = ("wall_time_s", "speed_vs_realtime", "lockstep_wait_s", "lockstep_spin_preempted",
-               "plant_tick_compute", "plant_stalls", "params_source")
+               "plant_tick_compute", "plant_stalls", "params_source",
+               "can_log_time_origin_unix_s")   # two-process runs: the Unix time of sim time 0
 
 
 def _csv_digest(path: Path, drop: tuple[str, ...]) -> str:
@@ -79,7 +80,8 @@ def digest_two_process(scenario: str, variant: str) -> dict:
         return {"ticks": res.get("plant", {}).get("ticks") if isinstance(res.get("plant"), dict) else None,
                 "plant_truth": _csv_digest(out / "plant_truth.csv", ()),
                 "firmware_signals": _csv_digest(out / "firmware_signals.csv", TIMING_COLUMNS),
-                "summary": _summary_digest(out / "plant_summary.json")}
+                "summary": _summary_digest(out / "plant_summary.json"),
+                "firmware_events": hashlib.sha256((out / "firmware_events.jsonl").read_bytes()).hexdigest()}
 
 
 def digest_all(runs=RUNS, max_ticks: int = 40000, two_process=()) -> dict:
