@@ -40,6 +40,10 @@ def main(argv=None) -> int:
         import pstats
         pstats.Stats(prof).sort_stats("tottime").print_stats(45)
     print(f"{bench.tick} ticks")
+    if tmp is not None:
+        # the recordings are thrown away: do not format the unwritten rows at close (that
+        # would count a one-off write of every row into the run's instructions)
+        bench.fw.signals = None
     bench.close()
     if tmp is not None:
         tmp.cleanup()
