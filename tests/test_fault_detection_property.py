@@ -6,7 +6,7 @@ request 0; a seized clutch exempt) with a code docs/faults.md lists for that fau
 encoder pulses / a seized actuator within the issue's 10 ms / 20 ms."""
 from __future__ import annotations
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, Phase, given, settings, strategies as st
 
 from firmware_py import fault_monitor as fm
 from tools.analysis import fault_campaign as fc
@@ -37,7 +37,9 @@ def faults(draw):
             draw(st.sampled_from(fc.VARIANTS)), draw(st.floats(-0.2, 0.2)))
 
 
-@settings(max_examples=6, deadline=None, derandomize=True,
+# no shrinking: every example is a campaign run of seconds (CI spent over 5 min shrinking a
+# failing one); the printed example names the fault, magnitude, phase, delay, variant and error
+@settings(max_examples=6, deadline=None, derandomize=True, phases=(Phase.explicit, Phase.generate),
           suppress_health_check=[HealthCheck.too_slow])
 @given(fault=faults())
 def test_safe_state_with_a_documented_code(fault):
