@@ -12,7 +12,7 @@ commands:
 """
 from __future__ import annotations
 
-from hypothesis import HealthCheck, Phase, given, settings, strategies as st
+from hypothesis import HealthCheck, Phase as HypothesisPhase, given, settings, strategies as st
 
 from brdct_common.bus_faults import BusFaultInjector
 from firmware_py.phases import CAPACITY_ROLES, ClutchRole, Phase, PsRole
@@ -94,7 +94,7 @@ def _run(events, actions) -> tuple[int, bool, bool]:
 
 # no shrinking: every example is a bench run of seconds (a failing one shrank for minutes in
 # CI); the printed failing example names its fault sequence and driver actions in full
-@settings(max_examples=12, deadline=None, derandomize=True, phases=(Phase.explicit, Phase.generate),
+@settings(max_examples=12, deadline=None, derandomize=True, phases=(HypothesisPhase.explicit, HypothesisPhase.generate),
           suppress_health_check=[HealthCheck.too_slow])
 @given(events=st.lists(fault_events, min_size=1, max_size=3), actions=driver_actions)
 def test_safety_invariants_under_random_faults_and_requests(events, actions):
