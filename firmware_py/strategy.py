@@ -65,7 +65,6 @@ class ShiftStrategy:
     c_d: float                  # Nm s/rad
     J_v: float                  # kg m^2 at the wheel
     # launch
-    launch_torque_ramp_s: float
     launch_torque_margin: float     # clutch torque target = margin * driver torque
     # torque phase
     torque_phase_ramp_s: float
@@ -108,8 +107,7 @@ def load_strategy(path: str | Path) -> ShiftStrategy:
     if dt["i1"] <= dt["i2"]:
         raise d.error("r1", "gear 1 must have the larger overall ratio (r1*rf1 > r2*rf2)")
     s = Section(data, src, "shift")
-    sh = dict(launch_torque_ramp_s=s.positive("launch_torque_ramp_s"),
-              launch_torque_margin=s.number("launch_torque_margin", minimum=1.0, maximum=3.0),
+    sh = dict(launch_torque_margin=s.number("launch_torque_margin", minimum=1.0, maximum=3.0),
               torque_phase_ramp_s=s.positive("torque_phase_ramp_s", maximum=0.9),
               inertia_phase_duration_s=s.positive("inertia_phase_duration_s", maximum=1.4),
               open_loop_ip_margin=s.number("open_loop_ip_margin", minimum=0.0, maximum=2.0),
