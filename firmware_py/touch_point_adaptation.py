@@ -143,6 +143,15 @@ class ClutchTouchPointEstimator:
                     self._count = 0
         self._q_prev = q
 
+    def within_range(self, q: float) -> float:
+        """``q`` [rad] limited to the adaptation's range, the calibrated touch point +- max_offset_q
+        (one bound for the shift-end steps and the LAUNCH tracking)."""
+        hi = self.q_touch_cal + self.lim.max_offset_q
+        if q > hi:
+            return hi
+        lo = self.q_touch_cal - self.lim.max_offset_q
+        return lo if q < lo else q
+
     def _estimate(self, q_detect: float, q: float) -> None:
         m = self.maps
         lim = self.lim
@@ -163,13 +172,7 @@ class ClutchTouchPointEstimator:
                 step = lim.max_step_q
             elif step < -lim.max_step_q:
                 step = -lim.max_step_q
-        new = m.q_touch + step
-        hi = self.q_touch_cal + lim.max_offset_q
-        lo = self.q_touch_cal - lim.max_offset_q
-        if new > hi:
-            new = hi
-        elif new < lo:
-            new = lo
+        new = self.within_range(m.q_touch + step)
         d = new - m.q_touch
         db = lim.launch_deadband_q if self.launch_mode else lim.deadband_q
         if d > db or d < -db:
@@ -292,13 +295,7 @@ class TouchPointAdaptation:
             d = step
         elif d < -step:
             d = -step
-        new = m.q_touch + d
-        hi = e.q_touch_cal + lim.max_offset_q
-        lo = e.q_touch_cal - lim.max_offset_q
-        if new > hi:
-            new = hi
-        elif new < lo:
-            new = lo
+        new = e.within_range(m.q_touch + d)
         if new != m.q_touch:
             self._set_q_touch(0, new)
 
