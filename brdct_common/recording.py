@@ -158,10 +158,18 @@ def _dated_asc_writer(path: str):
     first frame, with the frame times relative to the latter; python-can's own ASCReader (and
     CANalyzer) take ``date`` as the start, so a file written after its frames (brdct convert)
     or opened before the first frame is read back shifted. Rewriting the three header lines at
-    the first frame (nothing else is in the file yet) makes both the same."""
+    the first frame (nothing else is in the file yet) makes both the same.
+
+    python-can 4.6 also writes the header's milliseconds without zero padding (22:16:58.45
+    for 045 ms), which its reader (``%f``) and CANoe read as 450 ms: one file in ten was
+    read back up to 0.99 s late. The millisecond field is written with three digits here."""
     from datetime import datetime
 
     class DatedASCWriter(can.ASCWriter):
+        @staticmethod
+        def _format_header_datetime(dt: datetime) -> str:
+            return dt.strftime(can.ASCWriter.FORMAT_DATE.format(f"{dt.microsecond // 1000:03d}"))
+
         def log_event(self, message: str, timestamp: Optional[float] = None) -> None:
             if not self.header_written and timestamp is not None:
                 # the header has ms resolution: start the relative times on that ms grid, so

@@ -96,6 +96,26 @@ def test_headers_carry_the_real_date(tmp_path):
 
 
 @needs_mf4
+@pytest.mark.parametrize("ms", [0, 5, 45, 99, 100, 738, 999])
+def test_asc_start_with_any_millisecond_reads_back_exact(tmp_path, ms):
+    """ASC's header date has ms resolution: a run starting 45 ms into its second must read
+    back at .045, not .45 (python-can 4.6 writes the field unpadded; ours pads it), both through
+    the recorder and through brdct convert from BLF."""
+    from tools.analysis import convert
+    base = float(int(time.time()) - 100) + ms / 1000.0 + 0.0003
+    rec = CanRecorder(tmp_path, formats=("blf", "asc"), channel="vcan0", time_offset_s=base)
+    for k in range(5):
+        rec.record(can.Message(arbitration_id=0x110, data=bytes(8)), False, k * DT)
+    rec.close()
+    head = open(rec.paths["asc"]).readline()
+    assert f".{ms:03d} " in head, head
+    want = [round(base + k * DT, 5) for k in range(5)]
+    assert [round(m.timestamp, 5) for m in read_can_log(rec.paths["asc"])] == want
+    (tmp_path / "can.asc").unlink()
+    assert convert.main([str(tmp_path), "--to", "asc"]) == 0
+    assert [round(m.timestamp, 5) for m in read_can_log(tmp_path / "can.asc")] == want
+
+
 def test_mf4_is_asam_bus_logging_decoded_by_asammdf_with_the_dbc(tmp_path):
     """asammdf (not python-can) opens can.mf4, finds the ASAM CAN_DataFrame bus-logging group
     and, given the DBC, decodes BENCH_SENSORS and TCU_ACTUATOR_CMD to the same physical values
