@@ -107,14 +107,15 @@ class ClutchTouchPointEstimator:
         self.has_pending = False
         self.estimates = 0
         self.launch_mode = False    # in LAUNCH: gain 1, no per-step limit (bounded by max_offset)
-        # eq 15 exists (ball ramp): the spring curve is F_s S / K; conventional (eq 10): F_s
-        self._ball_ramp = maps.has_mu_free
+        # public: the LAUNCH balance picks eq 15 or eq 10 by it. Ball ramp: spring curve F_s S / K;
+        # conventional (eq 10): F_s
+        self.ball_ramp = maps.has_mu_free
 
     def _spring_curve(self, q: float) -> float:
         """Pack-side actuator force of the open pack (N = 0) at q [N]: eq 15 with T_c = 0, N = 0
         (ball ramp) or eq 10 with N = 0 (conventional)."""
         m = self.maps
-        if self._ball_ramp:
+        if self.ball_ramp:
             return m.spring_force(q) * m.spring_arm(q) / m.force_arm(q)
         return m.spring_force(q)
 
@@ -157,7 +158,7 @@ class ClutchTouchPointEstimator:
         lim = self.lim
         # travel the cushion needs for the threshold excess: N (R_b tan a - mu R_c) / K = excess
         # (ball ramp, eq 8 slipping); N = excess on the conventional pack (eq 10, no mu)
-        if self._ball_ramp:
+        if self.ball_ramp:
             n_thr = lim.kiss_excess_N * m.force_arm(q) / (m.rb_tan - self.mu_model * m.R_c)
         else:
             n_thr = lim.kiss_excess_N
@@ -261,7 +262,7 @@ class TouchPointAdaptation:
             self._apply(0, tick)
         o = self.obs[0]
         q = o.theta_br
-        if e._ball_ramp:
+        if e.ball_ramp:
             t_model = o.T_mufree
             valid = (self._steady_s > lim.balance_settle_s and self.w_idle > 0.0
                      and w_ps > self.w_idle + lim.idle_margin_rad_s and t_model > lim.balance_min_model_Nm)

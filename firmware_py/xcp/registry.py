@@ -30,16 +30,9 @@ DATATYPES = {
 }
 
 
-@dataclass(frozen=True)
-class Measurement:
-    name: str
-    path: str            # attrgetter path on the TcuApplication
-    datatype: str        # key of DATATYPES
-    unit: str
-    lower: float
-    upper: float
-    comment: str
-    address: int = 0
+class _Typed:
+    """``size`` [bytes] and struct ``fmt`` of an object's A2L ``datatype`` (both kinds of entry)."""
+    __slots__ = ()
 
     @property
     def size(self) -> int:
@@ -51,7 +44,19 @@ class Measurement:
 
 
 @dataclass(frozen=True)
-class Characteristic:
+class Measurement(_Typed):
+    name: str
+    path: str            # attrgetter path on the TcuApplication
+    datatype: str        # key of DATATYPES
+    unit: str
+    lower: float
+    upper: float
+    comment: str
+    address: int = 0
+
+
+@dataclass(frozen=True)
+class Characteristic(_Typed):
     """A FLOAT32 calibration value on the RAM page. ``lower``/``upper`` are the limits a write is
     checked against (ERR_OUT_OF_RANGE outside); ``field`` is the calibration field it tunes."""
     name: str
@@ -63,14 +68,6 @@ class Characteristic:
     comment: str
     address: int = 0
     datatype: str = "FLOAT32_IEEE"
-
-    @property
-    def size(self) -> int:
-        return DATATYPES[self.datatype][1]
-
-    @property
-    def fmt(self) -> str:
-        return DATATYPES[self.datatype][0]
 
 
 def _m(name, path, datatype, unit, lower, upper, comment):
