@@ -194,6 +194,31 @@ WIRE = struct.Struct("<dIBBB64s")
 FLAG_EXTENDED, FLAG_REMOTE, FLAG_ERROR, FLAG_FD, FLAG_RX, FLAG_BRS, FLAG_ESI = (1 << k for k in range(7))
 
 
+def pack_wire_frame(buf: bytearray, at: int, m: can.Message, timestamp: float) -> None:
+    """Write frame ``m`` at ``timestamp`` [s, offset added] as one WIRE record at byte ``at``
+    (the parent's half of the pipe format; :func:`unpack_wire_frame` is the child's)."""
+    flags = (m.is_extended_id and FLAG_EXTENDED) | (m.is_remote_frame and FLAG_REMOTE) \
+        | (m.is_error_frame and FLAG_ERROR) | (m.is_fd and FLAG_FD) | (m.is_rx and FLAG_RX) \
+        | (m.bitrate_switch and FLAG_BRS) | (m.error_state_indicator and FLAG_ESI)
+    data = m.data
+    WIRE.pack_into(buf, at, timestamp, m.arbitration_id, flags, m.dlc, len(data), bytes(data))
+
+
+def unpack_wire_frame(data, at: int, msg: can.Message) -> tuple:
+    """Fill ``msg`` from the WIRE record at byte ``at``; returns (timestamp [s], is_rx)."""
+    ts, fid, flags, dlc, length, payload = WIRE.unpack_from(data, at)
+    msg.arbitration_id = fid
+    msg.is_extended_id = bool(flags & FLAG_EXTENDED)
+    msg.is_remote_frame = bool(flags & FLAG_REMOTE)
+    msg.is_error_frame = bool(flags & FLAG_ERROR)
+    msg.is_fd = bool(flags & FLAG_FD)
+    msg.bitrate_switch = bool(flags & FLAG_BRS)
+    msg.error_state_indicator = bool(flags & FLAG_ESI)
+    msg.dlc = dlc
+    msg.data[:] = payload[:length]
+    return ts, bool(flags & FLAG_RX)
+
+
 class _WriterProcess:
     """The parent's end of the writer process (``python -m brdct_common.recording_process``).
 
@@ -264,16 +289,11 @@ class _WriterProcess:
     def send(self, pool: list, n: int) -> None:
         """Pack ``pool[:n]`` and write it to the pipe (idle work: ~1 us per frame here)."""
         buf = self._buf
-        pack = WIRE.pack_into
         size = WIRE.size
         offset = self.time_offset_s
         for i in range(n):
             m = pool[i]
-            flags = (m.is_extended_id and FLAG_EXTENDED) | (m.is_remote_frame and FLAG_REMOTE) \
-                | (m.is_error_frame and FLAG_ERROR) | (m.is_fd and FLAG_FD) | (m.is_rx and FLAG_RX) \
-                | (m.bitrate_switch and FLAG_BRS) | (m.error_state_indicator and FLAG_ESI)
-            data = m.data
-            pack(buf, i * size, m.timestamp + offset, m.arbitration_id, flags, m.dlc, len(data), bytes(data))
+            pack_wire_frame(buf, i * size, m, m.timestamp + offset)
         view = memoryview(buf)[:n * size]
         if self.backlog:
             self.backlog += view

@@ -38,8 +38,7 @@ def main(argv: list) -> int:
 
     import can
 
-    from brdct_common.recording import (FLAG_BRS, FLAG_ERROR, FLAG_ESI, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE,
-                                        FLAG_RX, WIRE, CanRecorder)
+    from brdct_common.recording import WIRE, CanRecorder, unpack_wire_frame
     config = json.loads(argv[0])
     paths = config["paths"]
     fmts = tuple(paths)
@@ -55,7 +54,6 @@ def main(argv: list) -> int:
     sys.stdout.write("ready\n")
     sys.stdout.flush()
     size = WIRE.size
-    unpack = WIRE.unpack_from
     msg = can.Message(data=bytearray(64))
     stdin = sys.stdin.buffer.raw if hasattr(sys.stdin.buffer, "raw") else sys.stdin.buffer
     fd = stdin.fileno()
@@ -68,17 +66,8 @@ def main(argv: list) -> int:
             data = rest + chunk if rest else chunk
             whole = len(data) - len(data) % size
             for off in range(0, whole, size):
-                ts, fid, flags, dlc, length, payload = unpack(data, off)
-                msg.arbitration_id = fid
-                msg.is_extended_id = bool(flags & FLAG_EXTENDED)
-                msg.is_remote_frame = bool(flags & FLAG_REMOTE)
-                msg.is_error_frame = bool(flags & FLAG_ERROR)
-                msg.is_fd = bool(flags & FLAG_FD)
-                msg.bitrate_switch = bool(flags & FLAG_BRS)
-                msg.error_state_indicator = bool(flags & FLAG_ESI)
-                msg.dlc = dlc
-                msg.data[:] = payload[:length]
-                rec.record(msg, bool(flags & FLAG_RX), ts)
+                ts, is_rx = unpack_wire_frame(data, off, msg)
+                rec.record(msg, is_rx, ts)
             rec.write_pending()
             rest = data[whole:]
     finally:
