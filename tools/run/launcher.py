@@ -50,6 +50,88 @@ def resolve_bus(kind: str, channel: str | None) -> tuple[str, str]:
     return kind, channel or "brdct0"
 
 
+class Supervision:
+    """What :func:`supervise` saw: the plant's stderr lines (PROGRESS lines left out), the
+    firmware's, and whether the run was cut short (Ctrl-C or the deadline)."""
+
+    def __init__(self) -> None:
+        self.plant_log: list[str] = []
+        self.firmware_log: list[str] = []
+        self.interrupted = False
+
+
+def _pump(stream, source: str, q: "queue.Queue") -> None:
+    # one thread per pipe: a child that fills an unread pipe (64 KiB) would block forever
+    for line in stream:
+        q.put((source, line.rstrip("\n")))
+    q.put((source, None))
+
+
+def supervise(pl: subprocess.Popen, fw: subprocess.Popen, deadline: float, progress=None,
+              what: str = "the run") -> Supervision:
+    """Read both children's stderr until the plant's ends, then wait for the firmware; stop both
+    (SIGTERM, then SIGKILL after 10 s) on Ctrl-C or at ``deadline`` (``time.monotonic()``), also
+    when neither says anything (a silent hang). ``progress(text)`` gets each PROGRESS line."""
+    import queue
+    import threading
+    st = Supervision()
+    q: queue.Queue = queue.Queue()
+    pumps = [threading.Thread(target=_pump, args=(p.stderr, name, q), daemon=True, name=f"stderr-{name}")
+             for p, name in ((pl, "plant"), (fw, "firmware"))]
+    for t in pumps:
+        t.start()
+    try:
+        plant_open = True
+        while plant_open:
+            try:
+                source, line = q.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                raise TimeoutError(f"{what} exceeded its wall-time limit") from None
+            if line is None:
+                if source == "plant":
+                    plant_open = False
+            elif source == "firmware":
+                st.firmware_log.append(line)
+            elif line.startswith("PROGRESS"):
+                if progress is not None:
+                    progress(line[len("PROGRESS "):])
+            else:
+                st.plant_log.append(line)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{what} exceeded its wall-time limit")
+        pl.wait(timeout=max(1.0, deadline - time.monotonic()))
+        try:
+            fw.wait(timeout=15.0)
+        except subprocess.TimeoutExpired:
+            fw.send_signal(signal.SIGTERM)
+            fw.wait(timeout=10.0)
+    except (KeyboardInterrupt, TimeoutError, subprocess.TimeoutExpired) as exc:
+        st.interrupted = True
+        for p in (pl, fw):
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in (pl, fw):
+            try:
+                p.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        st.plant_log.append(f"interrupted: {exc!r}")
+    # both have exited: their pipes end, the pumps finish
+    for t in pumps:
+        t.join(timeout=10.0)
+    while True:
+        try:
+            source, line = q.get_nowait()
+        except queue.Empty:
+            break
+        if line is not None and source == "firmware":
+            st.firmware_log.append(line)
+        elif line is not None and not line.startswith("PROGRESS"):
+            st.plant_log.append(line)
+    return st
+
+
 def run_bench(scenario: str, out: Path, *, bus: str = "auto", channel: str | None = None,
               clock: str = "lockstep", variant: str = "brdct", extra_plant: list[str] | None = None,
               extra_firmware: list[str] | None = None, quiet: bool = False,
@@ -70,41 +152,15 @@ def run_bench(scenario: str, out: Path, *, bus: str = "auto", channel: str | Non
     fw = subprocess.Popen(fw_cmd, env=env, stderr=subprocess.PIPE, text=True)
     time.sleep(0.3 if iface != "socketcan" else 0.1)   # firmware listens before the plant talks
     pl = subprocess.Popen(pl_cmd, env=env, stderr=subprocess.PIPE, text=True)
-    interrupted = False
-    plant_log: list[str] = []
-    last = ""
-    try:
-        for line in pl.stderr:
-            line = line.rstrip()
-            if line.startswith("PROGRESS"):
-                last = line[len("PROGRESS "):]
-                if not quiet and sys.stderr.isatty():
-                    print(f"\r[{scenario} {variant}] {last:<70}", end="", file=sys.stderr, flush=True)
-            else:
-                plant_log.append(line)
-            if time.monotonic() - t0 > timeout_s:
-                raise TimeoutError(f"scenario {scenario} exceeded {timeout_s} s wall time")
-        pl.wait()
-        try:
-            fw.wait(timeout=15.0)
-        except subprocess.TimeoutExpired:
-            fw.send_signal(signal.SIGTERM)
-            fw.wait(timeout=10.0)
-    except (KeyboardInterrupt, TimeoutError) as exc:
-        interrupted = True
-        for p in (pl, fw):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in (pl, fw):
-            try:
-                p.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        plant_log.append(f"interrupted: {exc!r}")
-    finally:
-        fw_err = fw.stderr.read() if fw.stderr else ""
-        if not quiet and sys.stderr.isatty():
-            print(file=sys.stderr)
+    status = supervise(pl, fw, t0 + timeout_s, progress=None if quiet or not sys.stderr.isatty() else
+                       (lambda last: print(f"\r[{scenario} {variant}] {last:<70}", end="", file=sys.stderr,
+                                           flush=True)),
+                       what=f"scenario {scenario}")
+    if not quiet and sys.stderr.isatty():
+        print(file=sys.stderr)
+    interrupted = status.interrupted
+    plant_log = status.plant_log
+    fw_err = "\n".join(status.firmware_log)
     result: dict = {"scenario": scenario, "variant": variant, "bus": iface, "channel": ch,
                     "clock": clock, "out_dir": str(out), "wall_time_s": time.monotonic() - t0,
                     "plant_exit": pl.returncode, "firmware_exit": fw.returncode,
