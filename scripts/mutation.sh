@@ -17,8 +17,11 @@
 set -uo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
-PY=$ROOT/.venv/bin/python
-MUTMUT=$ROOT/.venv/bin/mutmut
+# a git worktree has no .venv of its own: VENV=/work/main/.venv (or any venv with mutmut)
+VENV=${VENV:-$ROOT/.venv}
+[ -x "$VENV/bin/mutmut" ] || { echo "mutation.sh: no mutmut in $VENV (set VENV=...)" >&2; exit 2; }
+PY=$VENV/bin/python
+MUTMUT=$VENV/bin/mutmut
 JOBS=${MUTATION_JOBS:-2}
 
 # module -> the unit tests that exercise it (mutmut then runs, per mutant, only those of them
