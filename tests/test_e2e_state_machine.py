@@ -215,3 +215,26 @@ def test_diag_reports_the_worst_state():
     for k in range(5):
         _feed(monitor, tx["BENCH_STATUS"], k, now, corrupt=True)
     assert monitor.worst_e2e_state() == SM_INVALID
+
+
+@settings(max_examples=100, deadline=None)
+@given(configs(), st.lists(st.sampled_from(STATUSES), max_size=60))
+def test_transition_counter_counts_every_state_change(cfg, statuses):
+    """E2EStateMachine.transitions (the diagnostic count of state changes) starts at 0 and is
+    the number of times the literal E2E_SMCheck changes state (a flapping link shows as a
+    count growing faster than its errors)."""
+    sm = E2EStateMachine(cfg)
+    assert sm.transitions == 0
+    expected = _reference(cfg, statuses)
+    changes = sum(1 for a, b in zip([SM_NODATA] + expected, expected) if a != b)
+    for s in statuses:
+        sm.check(s)
+    assert sm.transitions == changes
+
+
+def test_a_window_size_below_one_is_refused_with_the_value():
+    """A DBC E2E configuration with window size 0 cannot hold a status: refused at construction
+    with a message naming the E2E_SM window and the bad value (not a bare ValueError)."""
+    cfg = Cfg(0, 1, 0, 1, 0, 1, 0)
+    with pytest.raises(ValueError, match=r"E2E_SM window size 0 must be >= 1"):
+        E2EStateMachine(cfg)
