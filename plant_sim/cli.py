@@ -101,6 +101,13 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"brdct plant: {exc}", file=sys.stderr)
         return 2
+    bench = Bench(params)
+    try:
+        for ev in events:
+            ev.check(bench.pack)     # per-variant units and ranges (clutch_wear), up front
+    except ValueError as exc:
+        print(f"brdct plant: --fault: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else None
     if out is not None:
         problem = prepare_output_dir(out)
@@ -121,7 +128,7 @@ def main(argv=None) -> int:
         scenario.fault_schedule = FaultSchedule(events, bus_plant=inj)
     node.virtual_time = True   # one time base (the loop clock) for every recorded frame
     max_ticks = int(args.max_seconds / params.integration.tick_s) if args.max_seconds else None
-    proc = PlantProcess(Bench(params), scenario, node,
+    proc = PlantProcess(bench, scenario, node,
                         PlantConfig(clock=args.clock, out_dir=out, max_ticks=max_ticks,
                                     lockstep_timeout_s=args.peer_timeout))
 

@@ -50,6 +50,7 @@ class BallRampPackModel:
         self.self_lock_mu = self.rb_tan / p.R_c             # constraint 1: mu < R_b tan(alpha)/R_c
         self.touch_offset = 0.0         # fault injection (wear): touch point moved by this [rad]
         self.spring_preload_scale = 1.0  # fault injection (return-spring ageing)
+        self._wear_max = p.theta_max - p.theta_touch
         # the frozen parameters load_force reads, as plain attributes
         self._beta_max = p.beta_max
         self._preload = p.spring_preload
@@ -59,6 +60,24 @@ class BallRampPackModel:
         self._L_slope = p.lever_L_slope
         self._R_a = p.R_a
         self._force_sensor_lever = p.force_sensor_lever
+
+    # --- injected wear and ageing (plant_sim/fault_injection.py) ----------------------------
+    #: unit of :meth:`set_wear`: the pack's own actuation coordinate
+    wear_unit = "rad of theta_BR"
+    #: default wear: 0.004 rad, 0.21 mm of extra plate travel to the kiss point (eq 5), 10 % of the
+    #: 2.1 mm to the touch point
+    default_wear = 0.004
+
+    def set_wear(self, shift: float) -> None:
+        """Facing wear: the kiss point moves out by ``shift`` [rad of theta_BR] (extra plate travel
+        R_b tan(alpha) shift, eq 5); 0 = the new pack. Rejects (ValueError naming the value) a
+        shift that is not finite, negative (wear only moves the touch point later) or that puts
+        the touch point beyond the end of the ramp (theta_max)."""
+        self.touch_offset = _checked_wear(shift, self._wear_max, self.wear_unit)
+
+    def set_spring_ageing(self, scale: float) -> None:
+        """Return-spring ageing: the preload F_s0 scaled by ``scale`` in [0, 1] (1 = new)."""
+        self.spring_preload_scale = _checked_ageing(scale)
 
     # --- kinematics and maps (functions of theta_BR) -------------------------------------
     def theta_br(self, x_r: float) -> float:
@@ -159,9 +178,20 @@ class BallRampPackModel:
 
 
 class ConventionalPackModel:
-    """Conventional dry DCT pack: N = F_a - F_s (eq 10, G = G_s = 1), release lever ratio i_lev."""
+    """Conventional dry DCT pack: N = F_a - F_s (eq 10, G = G_s = 1), release lever i_lev.
+
+    Injected faults (plant_sim/fault_injection.py), in the pack's own terms: facing wear moves the
+    kiss point out by ``touch_offset`` [m of release-bearing travel x_r, the actuator's travel],
+    i.e. the pressure plate travels ``touch_offset / i_lev`` further before it touches the disk;
+    an aged return (diaphragm) spring has its preload scaled by ``spring_preload_scale``."""
 
     variant = "conventional"
+    #: unit of :meth:`set_wear`: actuator (release-bearing) travel
+    wear_unit = "m of release travel x_r"
+    #: default wear: 0.84 mm of actuator travel = 0.21 mm of plate travel at i_lev 4, the plate
+    #: travel the BR-DCT's default 0.004 rad gives (R_b tan(alpha) 0.004 rad, eq 5): 10 % of the
+    #: 2.1 mm to the touch point on both packs
+    default_wear = 0.00084
 
     def __init__(self, p: ConventionalPack):
         self.p = p
@@ -170,20 +200,56 @@ class ConventionalPackModel:
         self._k3 = p.cushion_k3
         self._inv_lever = 1.0 / p.lever_ratio
         self.self_lock_mu = math.inf
+        self._wear_max = (p.xp_max - p.xp_touch) * p.lever_ratio
+        self._touch_offset = 0.0         # fault injection (wear) [m of x_r]
+        self._preload_scale = 1.0        # fault injection (return-spring ageing)
+        # plate travel to the kiss point [m]: xp_touch of the new pack plus the wear
+        self._xp_kiss = p.xp_touch
+        self._preload = p.spring_preload
+
+    # the injected values as attributes (as on the BR-DCT pack); setting one goes through the
+    # validating setter, which also updates the cached kiss travel / preload the maps read
+    @property
+    def touch_offset(self) -> float:
+        return self._touch_offset
+
+    @touch_offset.setter
+    def touch_offset(self, shift: float) -> None:
+        self.set_wear(shift)
+
+    @property
+    def spring_preload_scale(self) -> float:
+        return self._preload_scale
+
+    @spring_preload_scale.setter
+    def spring_preload_scale(self, scale: float) -> None:
+        self.set_spring_ageing(scale)
+
+    def set_wear(self, shift: float) -> None:
+        """Facing wear: the kiss point moves out by ``shift`` [m of release travel x_r] (plate
+        travel shift / i_lev); 0 = the new pack. Rejects (ValueError naming the value) a shift
+        that is not finite, negative or beyond the plate's end stop (xp_max)."""
+        self._touch_offset = _checked_wear(shift, self._wear_max, self.wear_unit)
+        self._xp_kiss = self.p.xp_touch + self._touch_offset * self._inv_lever
+
+    def set_spring_ageing(self, scale: float) -> None:
+        """Return (diaphragm) spring ageing: the preload scaled by ``scale`` in [0, 1] (1 = new)."""
+        self._preload_scale = _checked_ageing(scale)
+        self._preload = self.p.spring_preload * self._preload_scale
 
     def plate_travel(self, x_r: float) -> float:
         return x_r * self._inv_lever
 
     def spring_force_at(self, x_p: float) -> float:
-        return self.p.spring_preload + self.p.spring_rate * x_p
+        return self._preload + self.p.spring_rate * x_p
 
     def normal_force(self, x_r: float) -> float:
-        return cushion_normal_force(x_r * self._inv_lever - self.p.xp_touch, self._k1, self._k3)
+        return cushion_normal_force(x_r * self._inv_lever - self._xp_kiss, self._k1, self._k3)
 
     def actuator_force(self, x_r: float, torque: float) -> float:
         """Eq 10 balance: F_a = N + F_s, independent of the clutch torque (no self-energizing)."""
         x_p = x_r * self._inv_lever
-        return cushion_normal_force(x_p - self.p.xp_touch, self._k1, self._k3) + self.spring_force_at(x_p)
+        return cushion_normal_force(x_p - self._xp_kiss, self._k1, self._k3) + self.spring_force_at(x_p)
 
     def release_force(self, x_r: float, torque: float) -> float:
         """F_r = F_a / i_lev at the actuator output [N]."""
@@ -202,6 +268,21 @@ class ConventionalPackModel:
 
     def self_locks(self, mu: float) -> bool:
         return False
+
+
+def _checked_wear(shift: float, shift_max: float, unit: str) -> float:
+    if not (math.isfinite(shift) and 0.0 <= shift < shift_max):
+        raise ValueError(f"clutch_wear value {shift!r} [{unit}]: must be finite, >= 0 (wear only "
+                         f"moves the touch point later) and < {shift_max:.6g} (the travel left "
+                         f"beyond the touch point)")
+    return float(shift)
+
+
+def _checked_ageing(scale: float) -> float:
+    if not (math.isfinite(scale) and 0.0 <= scale <= 1.0):
+        raise ValueError(f"spring_ageing value {scale!r} [preload scale]: must be within 0..1 "
+                         f"(1 = new spring, 0 = no preload left)")
+    return float(scale)
 
 
 def make_pack(params) -> BallRampPackModel | ConventionalPackModel:

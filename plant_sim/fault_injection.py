@@ -11,9 +11,16 @@ Fault kinds (:data:`FAULT_KINDS`), on the plant side through the bench's own inj
 * sensors (``BenchSensors.faults``): ``force_stuck``, ``force_drift`` [N/s], ``force_noise``
   [N sigma], ``force_saturate``, ``encoder_loss`` [counts/s], ``speed_dropout``;
 * actuators (``Actuator``): ``actuator_stall``, ``actuator_slow`` (speed scale);
-* pack (``pack.touch_offset``, ``pack.spring_preload_scale``): ``clutch_wear`` [rad of
-  theta_BR the touch point moves; the bench's one pack model serves both clutches, so wear
-  applies to both], ``spring_ageing`` (preload scale);
+* pack (``pack.set_wear``, ``pack.set_spring_ageing``; the bench's one pack model serves both
+  clutches, so these apply to both): ``clutch_wear``, facing wear as the touch-point shift in
+  the pack's own actuation coordinate -- on the BR-DCT [rad of theta_BR], on the conventional
+  pack [m of release-bearing (actuator) travel x_r] (the plate travels that / i_lev further to
+  the kiss point); default the same 0.21 mm of plate travel on both (0.004 rad / 0.84 mm,
+  ``pack.default_wear``); ``spring_ageing``: the return (BR-DCT) / diaphragm (conventional)
+  spring's preload scaled by the value in [0, 1]. A value the pack cannot take (negative,
+  not finite, beyond the travel; a scale outside 0..1) is refused with a ValueError naming the
+  fault and its value: at :class:`FaultEvent` creation for the variant-independent part, by
+  :meth:`FaultSchedule.check` (the plant, before the run) against the pack;
 * friction (``FacingFriction.offset``, disk temperature): ``mu_step`` [absolute mu],
   ``hot_disk`` [K added to the disk temperature: fade through the mu temperature coefficient];
 * bus (:class:`brdct_common.bus_faults.BusFaultInjector` on the plant's and the firmware's
@@ -43,8 +50,11 @@ TRIGGERS = ("time", "launch", "torque", "inertia")
 #: default magnitude per kind (unit in the module docstring)
 DEFAULT_VALUE = {"force_stuck": 0.0, "force_drift": 5000.0, "force_noise": 100.0, "force_saturate": 0.0,
                  "encoder_loss": 40000.0, "speed_dropout": 0.0, "actuator_stall": 0.0,
-                 "actuator_slow": 0.1, "clutch_wear": 0.004, "spring_ageing": 0.7, "mu_step": -0.1,
+                 "actuator_slow": 0.1, "spring_ageing": 0.7, "mu_step": -0.1,
                  "hot_disk": 450.0, "bus_delay": 2.0}
+#: kinds whose default depends on the pack (unit per variant): value stays nan until
+#: :meth:`FaultEvent.check` (or the firing tick) takes ``pack.default_wear``
+PACK_DEFAULT_KINDS = ("clutch_wear",)
 _TRIGGER_PHASES = {"launch": (PH_LAUNCH, PH_LOCKUP), "torque": (PH_TORQUE,), "inertia": (PH_INERTIA,)}
 
 
@@ -73,7 +83,37 @@ class FaultEvent:
             raise ValueError(f"FaultEvent {self.kind}: delay_s {self.delay_s} must be >= 0 and "
                              f"duration_s {self.duration_s} > 0")
         if math.isnan(self.value):
-            self.value = DEFAULT_VALUE.get(self.kind, 0.0)
+            if self.kind not in PACK_DEFAULT_KINDS:
+                self.value = DEFAULT_VALUE.get(self.kind, 0.0)
+        elif self.kind == "clutch_wear" and not (math.isfinite(self.value) and self.value >= 0.0):
+            raise ValueError(f"FaultEvent clutch_wear: value {self.value!r} must be finite and >= 0 "
+                             f"(the touch-point shift; wear only moves it later)")
+        elif self.kind == "spring_ageing" and not 0.0 <= self.value <= 1.0:
+            raise ValueError(f"FaultEvent spring_ageing: value {self.value!r} must be within 0..1 "
+                             f"(the preload scale)")
+
+    def check(self, pack) -> None:
+        """Resolve a pack-dependent default and check the value against ``pack`` (the bench's
+        pack model): ValueError naming the fault and value if the pack cannot take it."""
+        if self.kind == "clutch_wear":
+            if math.isnan(self.value):
+                self.value = pack.default_wear
+            try:
+                _probe(pack, "set_wear", "touch_offset", self.value)
+            except ValueError as exc:
+                raise ValueError(f"FaultEvent {exc} on the {pack.variant} pack") from None
+        elif self.kind == "spring_ageing":
+            try:
+                _probe(pack, "set_spring_ageing", "spring_preload_scale", self.value)
+            except ValueError as exc:
+                raise ValueError(f"FaultEvent {exc} on the {pack.variant} pack") from None
+
+
+def _probe(pack, setter: str, attr: str, value: float) -> None:
+    """Apply ``value`` through the pack's validating setter, then put the pack back as it was."""
+    old = getattr(pack, attr)
+    getattr(pack, setter)(value)
+    getattr(pack, setter)(old)
 
 
 @dataclass
@@ -82,6 +122,12 @@ class FaultSchedule:
     bus_plant: object = None          # BusFaultInjector on the plant node's tx side
     bus_firmware: object = None       # BusFaultInjector on the firmware node's tx side
     log: list = field(default_factory=list)
+
+    def check(self, pack) -> None:
+        """Every event against the bench's pack model (:meth:`FaultEvent.check`): call before the
+        run so that a value the pack cannot take is refused up front, not at its firing tick."""
+        for ev in self.events:
+            ev.check(pack)
 
     def update(self, t: float, bench, sensors, fw) -> None:
         """Once per plant tick at time t [s] with the bench, its sensors and the FirmwareView."""
@@ -128,9 +174,11 @@ class FaultSchedule:
         elif kind == "actuator_slow":
             act.speed_scale = ev.value if on else 1.0
         elif kind == "clutch_wear":
-            bench.pack.touch_offset = ev.value if on else 0.0
+            if on:
+                ev.check(bench.pack)            # resolves the pack's default (nan), refuses bad values
+            bench.pack.set_wear(ev.value if on else 0.0)
         elif kind == "spring_ageing":
-            bench.pack.spring_preload_scale = ev.value if on else 1.0
+            bench.pack.set_spring_ageing(ev.value if on else 1.0)
         elif kind == "mu_step":
             fr.offset = ev.value if on else 0.0
         elif kind == "hot_disk":
