@@ -84,22 +84,6 @@ class E2EStateMachine:
         self.error_count = 0
         self.state = SM_NODATA
 
-    def _add_status(self, status: int) -> None:
-        """E2E_SMAddStatus: put ``status`` at the window top, keep OkCount/ErrorCount."""
-        top = self.window_top
-        old = self.window[top]
-        if old == P_OK:
-            self.ok_count -= 1
-        elif old == P_ERROR:
-            self.error_count -= 1
-        self.window[top] = status
-        if status == P_OK:
-            self.ok_count += 1
-        elif status == P_ERROR:
-            self.error_count += 1
-        top += 1
-        self.window_top = 0 if top >= self.window_size else top
-
     def check(self, status: int) -> int:
         """E2E_SMCheck with the profile status of one reception; returns the new state."""
         state = self.state
@@ -109,9 +93,26 @@ class E2EStateMachine:
             else:
                 new = state
         else:
-            self._add_status(status)
+            # E2E_SMAddStatus: put the status at the window top, keep OkCount/ErrorCount
+            # (inline: this runs per received frame, a call costs more than the step)
+            window = self.window
+            top = self.window_top
+            old = window[top]
             ok = self.ok_count
             err = self.error_count
+            if old == P_OK:
+                ok -= 1
+            elif old == P_ERROR:
+                err -= 1
+            window[top] = status
+            if status == P_OK:
+                ok += 1
+            elif status == P_ERROR:
+                err += 1
+            self.ok_count = ok
+            self.error_count = err
+            top += 1
+            self.window_top = 0 if top >= self.window_size else top
             if state == SM_INIT:
                 if err <= self.max_error_init and ok >= self.min_ok_init:
                     new = SM_VALID

@@ -183,7 +183,9 @@ class RxMonitor:
             self.unknown_id += 1
             return None
         codec = state.codec
-        if state.fresh and now_s - state.last_rx_s > state.timeout_s:
+        timeout_s = state.timeout_s
+        last_rx_s = state.last_rx_s
+        if state.fresh and now_s - last_rx_s > timeout_s:
             self._timeout(state)
         data = msg.data
         if data is None:
@@ -206,16 +208,18 @@ class RxMonitor:
                 state.last_status = P_ERROR
                 state.valid = _usable(sm.check(P_ERROR)) and state.fresh
             return None
+        # the accepted path runs per frame: _usable is inlined there
         if sm is not None:
             counter = codec.counter
             mod = state.counter_modulus
+            max_delta = state.max_delta_counter
             delta = (counter - state.last_counter) % mod
             state.last_counter = counter      # every CRC-correct frame (profile check)
             if sm.state == SM_NODATA:
                 status = P_OK                 # synchronisation frame (see module docstring)
             elif delta == 0:
                 status = P_REPEATED
-            elif delta <= state.max_delta_counter:
+            elif delta <= max_delta:
                 status = P_OK
             else:
                 status = P_WRONGSEQUENCE
@@ -228,7 +232,7 @@ class RxMonitor:
                 ahead = 1                     # nothing committed since start / the timeout
             else:
                 ahead = (counter - acc) % mod
-                if ahead > state.max_delta_counter:
+                if ahead > max_delta:
                     ahead = 0
             if ahead == 0 and status == P_WRONGSEQUENCE and counter == 0:
                 ahead = 1                     # sender restart: counters start over at 0
@@ -239,27 +243,22 @@ class RxMonitor:
                 else:
                     state.out_of_order += 1
                     self.out_of_order += 1
-                state.valid = _usable(sm_state) and state.fresh
+                state.valid = (sm_state == SM_VALID or sm_state == SM_INIT) and state.fresh
                 return None
             if ahead > 1:
                 state.lost += ahead - 1
                 self.lost += ahead - 1
             state.accepted_counter = counter
-            codec.commit()
-            gap = now_s - state.last_rx_s
-            if gap > state.timeout_s and state.accepted and state.timeout_s > 0.0:
-                self.gaps.note(state.index, gap)
-            state.last_rx_s = now_s
-            state.fresh = True
-            state.valid = _usable(sm_state)
+            state.valid = sm_state == SM_VALID or sm_state == SM_INIT
         else:
-            codec.commit()
-            gap = now_s - state.last_rx_s
-            if gap > state.timeout_s and state.accepted and state.timeout_s > 0.0:
-                self.gaps.note(state.index, gap)
-            state.last_rx_s = now_s
-            state.fresh = True
             state.valid = True
+        codec.commit()
+        # (a timeout above left last_rx_s as it was: the gap is measured from it either way)
+        gap = now_s - last_rx_s
+        if gap > timeout_s and state.accepted and timeout_s > 0.0:
+            self.gaps.note(state.index, gap)
+        state.last_rx_s = now_s
+        state.fresh = True
         state.accepted += 1
         self.accepted += 1
         return codec

@@ -45,34 +45,11 @@ class BusOpenError(RuntimeError):
         super().__init__(f"cannot open CAN bus interface={interface} channel={channel}: {reason}")
 
 
+_Message = can.Message
 _new_message = can.Message.__new__
 _lock_acquire = type(threading.Lock()).acquire
 _lock_release = type(threading.Lock()).release
 _deque_append = collections.deque.append
-
-
-def _copy_message(msg: can.Message) -> can.Message:
-    """Independent copy of ``msg`` (own data bytearray), slot by slot.
-
-    Why not ``copy.deepcopy`` as python-can's virtual bus does: deepcopy walks the object
-    generically (memo dict, __reduce_ex__) and costs ~9 us per frame here, a quarter of an
-    in-process lockstep tick; a Message is 12 flat slots and one bytearray (~0.5 us).
-    """
-    c = _new_message(can.Message)
-    c.timestamp = msg.timestamp
-    c.arbitration_id = msg.arbitration_id
-    c.is_extended_id = msg.is_extended_id
-    c.is_remote_frame = msg.is_remote_frame
-    c.is_error_frame = msg.is_error_frame
-    c.channel = msg.channel
-    c.dlc = msg.dlc
-    data = msg.data
-    c.data = bytearray(data) if data is not None else None
-    c.is_fd = msg.is_fd
-    c.is_rx = msg.is_rx
-    c.bitrate_switch = msg.bitrate_switch
-    c.error_state_indicator = msg.error_state_indicator
-    return c
 
 
 class _DequeQueue:
@@ -129,7 +106,7 @@ class FastVirtualBus(VirtualBus):
 
     Same delivery semantics as :meth:`can.interfaces.virtual.VirtualBus.send` (one independent
     copy per other queue, timestamp / channel / is_rx set the same way, ``queue.Full`` becomes
-    ``CanOperationError``); the copy is done by :func:`_copy_message` instead of deepcopy, and
+    ``CanOperationError``); the copy is done slot by slot instead of deepcopy, and
     an unbounded receive queue is a :class:`_DequeQueue` instead of ``queue.Queue`` (whose
     ``get`` takes a lock and a condition per poll: ~20 % of an in-process lockstep run).
     ``recv`` keeps BusABC's contract; without software filters it pops the deque directly.
@@ -176,17 +153,34 @@ class FastVirtualBus(VirtualBus):
         return self.queue.get_wait(timeout if timeout is None or timeout > 0.0 else 0.0), False
 
     def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
-        self._check_if_open()
+        if not self._open:
+            self._check_if_open()
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         all_sent = True
         own = self.queue
+        channel_id = self.channel_id
         for bus_queue in self.channel:
             if bus_queue is own and not self.receive_own_messages:
                 continue
-            msg_copy = _copy_message(msg)
+            # An independent copy (own data bytearray), slot by slot. Why not copy.deepcopy as
+            # python-can's virtual bus does: deepcopy walks the object generically (memo dict,
+            # __reduce_ex__) and costs ~9 us per frame here, a quarter of an in-process
+            # lockstep tick; a Message is 12 flat slots and one bytearray (~0.5 us). Inline, with
+            # this delivery's timestamp, channel and is_rx written once: no call per frame.
+            msg_copy = _new_message(_Message)
             msg_copy.timestamp = timestamp
-            msg_copy.channel = self.channel_id
+            msg_copy.arbitration_id = msg.arbitration_id
+            msg_copy.is_extended_id = msg.is_extended_id
+            msg_copy.is_remote_frame = msg.is_remote_frame
+            msg_copy.is_error_frame = msg.is_error_frame
+            msg_copy.channel = channel_id
+            msg_copy.dlc = msg.dlc
+            data = msg.data
+            msg_copy.data = bytearray(data) if data is not None else None
+            msg_copy.is_fd = msg.is_fd
             msg_copy.is_rx = bus_queue is not own
+            msg_copy.bitrate_switch = msg.bitrate_switch
+            msg_copy.error_state_indicator = msg.error_state_indicator
             if type(bus_queue) is _DequeQueue:
                 _deque_append(bus_queue.queue, msg_copy)
                 if bus_queue.waiting:

@@ -387,6 +387,17 @@ class UnixSocketBus(can.BusABC):
                 raise can.CanOperationError(f"{self.channel_info}: send to {path} failed: {exc}") from exc
 
     # ------------------------------------------------------------------ receive
+    def recv(self, timeout: Optional[float] = None) -> Optional[can.Message]:
+        """BusABC.recv, with a direct path where its loop has nothing to do: no software
+        filters, and a poll (``timeout <= 0``) or a record left of the last datagram (lockstep
+        batches: every tick's frames after the first). BusABC.recv reads the clock, logs
+        each frame at level 9 and calls the filter match, ~1 us per frame here."""
+        if self._filters is None and ((timeout is not None and timeout <= 0.0) or self._rx_off < self._rx_end):
+            msg = self._recv_internal(0.0)[0]
+            if msg is not None or (timeout is not None and timeout <= 0.0):
+                return msg
+        return super().recv(timeout)
+
     def _recv_internal(self, timeout: Optional[float]) -> tuple[Optional[can.Message], bool]:
         sock = self._sock
         if sock is None:

@@ -45,6 +45,8 @@ import math
 
 from .calibration import FirmwareCalibration, check_clutch_index
 
+_tanh = math.tanh
+
 
 class ForceSensorDisturbanceObserver:
     """Per-clutch part-friction observer; ``update`` returns the corrected actuator-output force [N]."""
@@ -97,6 +99,8 @@ class ForceSensorDisturbanceObserver:
         """One tick. ``current_cmd_A`` is the motor current command in effect over the last
         interval (the controller's previous output). Returns the corrected force [N] if enabled,
         else ``force_N``."""
+        # state and constants in locals, written back once (the same float operations in the
+        # same order as the filter equations: results bit for bit as before)
         x = encoder_count * self.travel_per_count
         if not self._initialised:
             self._initialised = True
@@ -107,41 +111,63 @@ class ForceSensorDisturbanceObserver:
         self._x_prev = x
         # driver current loop (first order) on the clamped command
         i_cmd = current_cmd_A
-        if i_cmd > self.current_limit:
-            i_cmd = self.current_limit
-        elif i_cmd < -self.current_limit:
-            i_cmd = -self.current_limit
-        self.i_model += (i_cmd - self.i_model) * dt_s / (self.current_tau + dt_s)
-        self.v_fast += (v_raw - self.v_fast) * dt_s / (self.VELOCITY_FAST_TAU_S + dt_s)
-        a = dt_s / (self.tau + dt_s)
+        lim = self.current_limit
+        if i_cmd > lim:
+            i_cmd = lim
+        elif i_cmd < -lim:
+            i_cmd = -lim
+        i_model = self.i_model
+        i_model += (i_cmd - i_model) * dt_s / (self.current_tau + dt_s)
+        self.i_model = i_model
+        v_fast = self.v_fast
+        v_fast += (v_raw - v_fast) * dt_s / (self.VELOCITY_FAST_TAU_S + dt_s)
+        self.v_fast = v_fast
+        tau = self.tau
+        a = dt_s / (tau + dt_s)
         v1 = self.v1 + (v_raw - self.v1) * a
         v2 = self.v2 + (v1 - self.v2) * a
         self.v1 = v1
         self.v2 = v2
-        u = (self.force_per_amp * self.i_model
-             - self.coulomb * math.tanh(v1 / self.fric_speed) - self.viscous * v1)
-        self.u1 += (u - self.u1) * a
-        self.u2 += (self.u1 - self.u2) * a
-        self.fm1 += (force_N - self.fm1) * a
-        self.fm2 += (self.fm1 - self.fm2) * a
-        sgn = math.tanh(self.v_fast / self.v_sign)
-        self.p1 += (force_N * sgn - self.p1) * a
-        self.p2 += (self.p1 - self.p2) * a
-        f_hat = self.u2 - self.mass * (v1 - v2) / self.tau
-        r = self.fm2 - f_hat
+        u = (self.force_per_amp * i_model
+             - self.coulomb * _tanh(v1 / self.fric_speed) - self.viscous * v1)
+        u1 = self.u1
+        u1 += (u - u1) * a
+        u2 = self.u2
+        u2 += (u1 - u2) * a
+        self.u1 = u1
+        self.u2 = u2
+        fm1 = self.fm1
+        fm1 += (force_N - fm1) * a
+        fm2 = self.fm2
+        fm2 += (fm1 - fm2) * a
+        self.fm1 = fm1
+        self.fm2 = fm2
+        sgn = _tanh(v_fast / self.v_sign)
+        p1 = self.p1
+        p1 += (force_N * sgn - p1) * a
+        p2 = self.p2
+        p2 += (p1 - p2) * a
+        self.p1 = p1
+        self.p2 = p2
+        f_hat = u2 - self.mass * (v1 - v2) / tau
+        r = fm2 - f_hat
         self.force_model_N = f_hat
         self.residual_N = r
-        if (v2 > self.min_speed or v2 < -self.min_speed) and f_hat > self.min_force:
+        min_speed = self.min_speed
+        if (v2 > min_speed or v2 < -min_speed) and f_hat > self.min_force:
             lam = 1.0 - dt_s / self.forgetting_tau
-            phi = self.p2
-            self._num = lam * self._num + phi * r
-            self._den = lam * self._den + phi * phi
-            if self._den > 1.0:
-                e = self._num / self._den
-                if e > self.e_max:
-                    e = self.e_max
-                elif e < -self.e_max:
-                    e = -self.e_max
+            phi = p2
+            num = lam * self._num + phi * r
+            den = lam * self._den + phi * phi
+            self._num = num
+            self._den = den
+            if den > 1.0:
+                e = num / den
+                e_max = self.e_max
+                if e > e_max:
+                    e = e_max
+                elif e < -e_max:
+                    e = -e_max
                 self.e_hat = e
         corrected = force_N / (1.0 + self.e_hat * sgn)
         self.corrected_force_N = corrected
