@@ -142,6 +142,7 @@ class FaultMonitor:
         self._f_same = [0, 0]
         self._dF_ewma = [0.0, 0.0]
         self._d_prev = [0.0, 0.0]        # last tick's dF [N]
+        self._f_readings = [0, 0]        # readings since the start, saturating at 2 (priming)
         self.dF_ewma_max = [0.0, 0.0]    # largest EWMA seen (nominal margin, docs/faults.md)
         self._enc_prev = [0, 0]
         self._enc_frozen = [0, 0]
@@ -248,8 +249,18 @@ class FaultMonitor:
         # the second difference: white sensor noise of sigma gives E|d2F| = 1.95 sigma (|dF|: 1.13
         # sigma), while the pack's real force -- whose speed is the controller's choice (force
         # loop gains, the robust controller's command) -- is smooth and nearly cancels in it
-        d2 = d - self._d_prev[k]
-        self._d_prev[k] = d
+        n = self._f_readings[k]
+        if n < 2:
+            # The first reading has no predecessor and the second no first difference: their d2F
+            # against the reset values (0 N) read a clutch already clamped when the sensors first
+            # became valid (a firmware restart while driving) as a kN step, drove the EWMA over
+            # noise_dF_N and latched FAULT_FORCE_NOISY. Prime the noise channel instead.
+            self._d_prev[k] = d if n else 0.0
+            self._f_readings[k] = n + 1
+            d2 = 0.0
+        else:
+            d2 = d - self._d_prev[k]
+            self._d_prev[k] = d
         e = self._dF_ewma[k] + ((d2 if d2 >= 0.0 else -d2) - self._dF_ewma[k]) * lim.noise_ewma_alpha
         self._dF_ewma[k] = e
         if e > self.dF_ewma_max[k]:
