@@ -74,6 +74,8 @@ class ActuatorPlausibility:
         self.v_residual_max = fd.encoder_speed_residual_m_per_s
         self.v_gain = tick_s / fd.encoder_observer_tau_s
         self.stop_counts = fd.encoder_stop_counts
+        self.v_mean_max = fd.encoder_speed_mean_m_per_s
+        self.mean_n = fd.encoder_speed_mean_ticks
         self.fc = a.coulomb_friction_N
         self.c_v = a.viscous_friction_Ns_per_m
         # the loops never ask for more than the approach speed; above it (x1.2) the driver's
@@ -95,6 +97,13 @@ class ActuatorPlausibility:
         self.enc_prev = [0, 0]             # encoder count of the last tick
         self.v_model = [0.0, 0.0]          # screw speed from motor current and force [m/s]
         self.v_residual = [0.0, 0.0]       # encoder speed - v_model [m/s]
+        # the residual's mean over the last mean_n consecutive fresh frames (ring buffers)
+        self._r_buf = ([0.0] * self.mean_n, [0.0] * self.mean_n)
+        self._r_idx = [0, 0]
+        self._r_count = [0, 0]
+        self._r_sum = [0.0, 0.0]
+        self._r_tick = [-1, -1]            # sensor tick of the window's last sample
+        self.v_residual_mean = [0.0, 0.0]  # last window mean [m/s] (0 while the window fills)
         self.judged = [False, False]       # the current was known this tick (closed-loop command)
         self.have_prev = [False, False]    # enc_prev is from the last tick (valid sensors)
         self.net_force_N = [0.0, 0.0]      # last unbalanced force k_F i - F [N]
@@ -115,6 +124,7 @@ class ActuatorPlausibility:
             self.seized[k] = False
             self.judged[k] = False
             self.have_prev[k] = False          # no encoder speed across a gap
+            self._r_count[k] = 0
             return
         if force_N is None:            # callers without the raw reading (unit tests): the observer's
             force_N = obs.F_measured
@@ -222,7 +232,51 @@ class ActuatorPlausibility:
         self.v_model[k] = v_new + r * self.v_gain if judged else v_new
         # an encoder standing still against the model is the seize check's (a stuck screw and a
         # stuck encoder look alike there; the force tells them apart on a loaded pack)
-        return (r > self.v_residual_max or r < -self.v_residual_max) and v_enc != 0.0
+        if v_enc == 0.0:
+            self._window(k, r, judged)
+            return False
+        return (r > self.v_residual_max or r < -self.v_residual_max) or self._window(k, r, judged)
+
+    def _window(self, k: int, r: float, judged: bool) -> bool:
+        """Mean of the speed residual over the last ``encoder_speed_mean_ticks`` consecutive fresh
+        sensor frames, against ``encoder_speed_mean_m_per_s``: a screw that moves persistently
+        slower (or faster) than its current and force say, by less than the per-tick limit. The
+        per-tick residual carries the count quantisation (1 count per tick = 3.3 mm/s) and the
+        model is pulled to the encoder (tau), so a slowed screw that the loop keeps moving at
+        10-20 mm/s stays at 10-18 mm/s per tick; over n ticks the encoder steps telescope to one
+        count of quantisation in n ticks (0.33 mm/s for 10). Only consecutive fresh frames count
+        (the sensor tick advanced by one): a late or repeated frame moves the encoder's time base
+        by a tick, which at 100 mm/s is a 10 mm/s error in a 10-tick mean, so it restarts the window
+        (as does the current being unknown)."""
+        st = self.sensor_tick
+        fresh = st < 0 or st - self._r_tick[k] == 1
+        self._r_tick[k] = st
+        if not (judged and fresh):
+            self._r_count[k] = 0
+            self._r_sum[k] = 0.0
+            self._r_idx[k] = 0
+            self.v_residual_mean[k] = 0.0
+            return False
+        n = self.mean_n
+        i = self._r_idx[k]
+        buf = self._r_buf[k]
+        c = self._r_count[k]
+        acc = self._r_sum[k] + r
+        if c == n:
+            acc -= buf[i]
+        else:
+            c += 1
+            self._r_count[k] = c
+        buf[i] = r
+        self._r_sum[k] = acc
+        i += 1
+        self._r_idx[k] = 0 if i == n else i
+        if c < n:
+            self.v_residual_mean[k] = 0.0
+            return False
+        m = acc / n
+        self.v_residual_mean[k] = m
+        return m > self.v_mean_max or m < -self.v_mean_max
 
     def _seize(self, k: int, obs, v_enc: float, judged: bool, force_N: float) -> None:
         """Expected travel of a free screw while the encoder stands still (codes 33/34).

@@ -238,6 +238,8 @@ class FaultDetectionCalibration:
     seize_net_force_N: float           # ... + this [N] must move the actuator
     seize_travel_counts: float         # expected travel [encoder counts] with the encoder standing still
     seize_frozen_counts: int           # encoder change [counts] still counted as standing still
+    encoder_speed_mean_m_per_s: float  # |mean encoder speed residual| limit over a window of ...
+    encoder_speed_mean_ticks: int      # ... this many consecutive fresh sensor frames (slow screw)
 
 
 @dataclass(frozen=True)
@@ -477,7 +479,8 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.positive("encoder_speed_residual_m_per_s"), s.positive("encoder_observer_tau_s"),
         s.integer("encoder_stop_counts", minimum=0, maximum=200),
         s.nonnegative("seize_net_force_rel", maximum=1.0), s.nonnegative("seize_net_force_N"),
-        s.positive("seize_travel_counts"), s.integer("seize_frozen_counts", minimum=0, maximum=100))
+        s.positive("seize_travel_counts"), s.integer("seize_frozen_counts", minimum=0, maximum=100),
+        s.positive("encoder_speed_mean_m_per_s"), s.integer("encoder_speed_mean_ticks", minimum=2, maximum=200))
     s.finish()
     if fd.encoder_force_mu_bound < friction.mu_design_max:
         raise s.error("encoder_force_mu_bound", f"{fd.encoder_force_mu_bound} is below [friction_model].mu_design_max "
