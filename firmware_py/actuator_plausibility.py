@@ -124,7 +124,7 @@ class ActuatorPlausibility:
             self.seized[k] = False
             self.judged[k] = False
             self.have_prev[k] = False          # no encoder speed across a gap
-            self._r_count[k] = 0
+            self._clear_window(k)
             return
         if force_N is None:            # callers without the raw reading (unit tests): the observer's
             force_N = obs.F_measured
@@ -252,10 +252,7 @@ class ActuatorPlausibility:
         fresh = st < 0 or st - self._r_tick[k] == 1
         self._r_tick[k] = st
         if not (judged and fresh):
-            self._r_count[k] = 0
-            self._r_sum[k] = 0.0
-            self._r_idx[k] = 0
-            self.v_residual_mean[k] = 0.0
+            self._clear_window(k)
             return False
         n = self.mean_n
         i = self._r_idx[k]
@@ -277,6 +274,14 @@ class ActuatorPlausibility:
         m = acc / n
         self.v_residual_mean[k] = m
         return m > self.v_mean_max or m < -self.v_mean_max
+
+    def _clear_window(self, k: int) -> None:
+        """Empty clutch k's residual window (sum, count and write index together: a sum kept
+        across a restart would be divided by n with fewer than n samples behind it)."""
+        self._r_count[k] = 0
+        self._r_sum[k] = 0.0
+        self._r_idx[k] = 0
+        self.v_residual_mean[k] = 0.0
 
     def _seize(self, k: int, obs, v_enc: float, judged: bool, force_N: float) -> None:
         """Expected travel of a free screw while the encoder stands still (codes 33/34).

@@ -42,6 +42,12 @@ def _run(variant, net_N, ticks, v_cap=math.inf, v0=0.0, sensor_ticks=None):
     a_ = cal.actuator
     x = m.travel_from_q(q)
     v = v0
+    # the screw has been at v0 with this current for a while: the last tick's count, the model
+    # speed tracking it and the driver's current settled (the test screw has no current lag)
+    pl.enc_prev[0] = int(math.floor((x - v0 * TICK) / m.travel_per_count))
+    pl.have_prev[0] = True
+    pl.v_model[0] = v0
+    pl.i_est[0] = ctrl.current_cmd_A
     first = -1
     r_max = 0.0
     run = 0
@@ -64,14 +70,25 @@ def _run(variant, net_N, ticks, v_cap=math.inf, v0=0.0, sensor_ticks=None):
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_a_screw_slower_than_its_current_says_is_found_by_the_window_mean(variant):
-    """150 N of unbalance accelerates a free screw at ~0.7 m/s^2; the slow screw is held at
-    10 mm/s. The per-tick residual stays below its 25 mm/s limit (the model is pulled to the
-    encoder with tau = 20 ms: ~a tau = 14 mm/s), the 10-tick mean exceeds 7.5 mm/s: implausible,
-    debounced, within 20 ms of the screw reaching its cap."""
+    """150 N of unbalance accelerates a free screw at a = (150 N - F_c - c_v v) / m_eq
+    (~0.7 m/s^2); the slow screw is held at 10 mm/s. The model is pulled to the encoder with
+    gain g = dt / tau per tick, so the residual settles at -a tau (~14 mm/s) as
+    a tau (1 - (1 - g)^k): below the 25 mm/s per-tick limit, but its window mean crosses
+    7.5 mm/s after k = ln(1 - thr / (a tau)) / ln(1 - g) ticks. Implausible then, plus the
+    window's lag ((n - 1) / 2 ticks), the fault monitor's debounce and 2 ticks of count
+    quantisation; and not before the screw reaches its cap (the free acceleration up to there
+    is what the current says)."""
     first, r_max, pl = _run(variant, 150.0, 200, v_cap=0.010)
     assert r_max < pl.v_residual_max, r_max          # the per-tick check alone misses it
-    t_cap = 0.010 / ((150.0 - 8.0) / 200.0) / TICK     # ticks until the screw hits 10 mm/s (~28)
-    assert first >= 0 and first - t_cap < 0.020 / TICK, (first, t_cap)
+    a_ = load_calibration(default_calibration_path(variant)).actuator
+    a_free = (150.0 - a_.coulomb_friction_N) / a_.equivalent_mass_kg
+    t_cap = 0.010 / a_free / TICK                     # ticks until the screw hits 10 mm/s
+    a_cap = (150.0 - a_.coulomb_friction_N - a_.viscous_friction_Ns_per_m * 0.010) / a_.equivalent_mass_kg
+    r_inf = a_cap * TICK / pl.v_gain                  # a tau
+    k = math.log(1.0 - pl.v_mean_max / r_inf) / math.log(1.0 - pl.v_gain)
+    bound = t_cap + k + (pl.mean_n - 1) / 2 + pl.encoder_ticks + 2
+    assert t_cap < first <= bound, (first, t_cap, bound)
+    assert pl.v_residual_mean[0] < -pl.v_mean_max     # slower than the current says: negative
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -97,10 +114,12 @@ def test_steady_healthy_motion_with_count_quantisation_is_plausible(variant):
 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_late_or_repeated_frames_restart_the_window(variant):
-    """Sensor frames arriving late or twice (the BENCH_SENSORS.Tick not advancing by one) shift the
-    encoder's time base by a tick: the window restarts there and judges only consecutive fresh
-    frames, so a healthy screw at speed with a jittering bus is not flagged (the bus_delay row's
-    warning 43 stays the only code)."""
+    """Sensor frames that start arriving one tick late (the same BENCH_SENSORS.Tick again) and
+    later on time again (the Tick advancing by two) shift the encoder's time base by a tick: at
+    100 mm/s one step is a -100 / +100 mm/s residual that nothing cancels inside a 10-tick window
+    (a 10 mm/s mean, above the 7.5 mm/s limit). The window restarts there and judges only
+    consecutive fresh frames, so a healthy screw at speed with a jittering bus is not flagged
+    (the bus_delay row's warning 43 stays the only code)."""
     cal = load_calibration(default_calibration_path(variant))
     a = cal.actuator
     v = 0.1
@@ -108,8 +127,8 @@ def test_late_or_repeated_frames_restart_the_window(variant):
     ticks = []
     st = 1000
     for t in range(1500):
-        # every 7th tick the frame is late (the same frame again), then two arrive at once
-        st += 0 if t % 7 == 3 else (2 if t % 7 == 4 else 1)
+        # late for 20 ticks (entered by a repeated frame), on time for 20 (left by a 2-tick step)
+        st += 0 if t % 40 == 20 else (2 if t % 40 == 0 and t > 0 else 1)
         ticks.append(st)
     first, r_max, pl = _run(variant, net, 1500, v0=v, sensor_ticks=ticks)
     assert first == -1
@@ -117,6 +136,20 @@ def test_late_or_repeated_frames_restart_the_window(variant):
     pl.sensor_tick = st
     pl._window(0, 0.05, True)
     assert pl._r_count[0] == 0 and pl.v_residual_mean[0] == 0.0
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_a_sensor_gap_empties_the_window(variant):
+    """After invalid sensors the window starts empty: the residual of before the gap is not
+    carried (a 50 mm/s mean before, then ten frames of zero residual: mean 0, not 50 mm/s)."""
+    cal, obs, ctrl, pl = _parts(variant)
+    for _ in range(pl.mean_n):
+        pl._window(0, 0.05, True)
+    assert pl.v_residual_mean[0] == pytest.approx(0.05)
+    pl.update(0, obs, ctrl, False, True)
+    for _ in range(pl.mean_n):
+        pl._window(0, 0.0, True)
+    assert pl.v_residual_mean[0] == 0.0
 
 
 def test_conventional_slow_actuator_in_the_inertia_phase_is_detected_within_20_ms():

@@ -99,12 +99,10 @@ EXPECTED_VARIANT = {"conventional": {
     # the lock-up's extra clamp closes the slip (279.5 ms): no code 2 any more, and no eq 14 to warn
     ("hot_disk", "launch"): (0, NONE, math.inf),
     # a slowed screw in the inertia phase: the robust controller's loop keeps it moving at
-    # 10-20 mm/s and the per-tick speed residual stays under its limit; undetected, with no
-    # effect on the shift (peak negative torque 0, jerk 10 m/s^3). It was found (32, 2.5 ms)
-    # only while the lock-up extra clamp over-clamped the nominal standstill lock-up (a drive-
-    # line shuffle lasting into the up-shift); that clamp now leaves nominal lock-ups alone
-    # (control._lockup_clamp_factor, docs/faults.md)
-    ("actuator_slow", "inertia"): (0, NONE, math.inf),
+    # 10-20 mm/s and the per-tick speed residual stays under its 25 mm/s limit (undetected
+    # before); the residual's mean over 10 consecutive fresh frames is beyond 7.5 mm/s
+    # (actuator_plausibility._window): 32 at 5 ms; issue 11 sec 4 asks 20 ms
+    ("actuator_slow", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 20.0),
     **{(c, p): (0, NONE, math.inf) for c in ("clutch_wear", "spring_ageing", "mu_step") for p in PHASES},
     ("hot_disk", "torque"): (0, NONE, math.inf),
     ("hot_disk", "inertia"): (0, NONE, math.inf),
