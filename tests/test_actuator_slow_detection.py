@@ -161,3 +161,34 @@ def test_conventional_slow_actuator_in_the_inertia_phase_is_detected_within_20_m
     assert not row.crash, row.error
     assert row.code == fm.FAULT_ENC_FORCE2 and row.detection_ms <= 20.0, (row.code, row.detection_ms)
     assert row.reaction.startswith("FAULT_SAFE") and row.safe_state
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("scenario", ("upshift-validation", "downshift"))
+def test_healthy_shifts_keep_the_window_mean_at_half_its_limit(variant, scenario):
+    """Fault-free lockstep shifts (the firmware's own residual, no bench value): the window mean
+    of the speed residual stays below half of ``encoder_speed_mean_m_per_s`` on both clutches
+    (measured max 3.1 mm/s, conventional down-shift, against 7.5: docs/faults.md), the encoder
+    condition never holds and no FaultCode shows."""
+    from tools.run.inprocess import InProcessBench
+    b = InProcessBench(scenario, variant=variant)
+    pl = b.app.supervision.plaus
+    f = b.app.supervision.faults
+    worst = 0.0
+    full = 0
+    codes = set()
+    bad = 0
+    try:
+        while b.tick < 60000 and b.step():
+            for k in (0, 1):
+                if pl._r_count[k] == pl.mean_n:
+                    full += 1
+                    worst = max(worst, abs(pl.v_residual_mean[k]))
+                bad += pl.encoder_bad[k]
+            if f.status_code:
+                codes.add(f.status_code)
+    finally:
+        b.close()
+    assert full > 1000                     # the window was judged (both clutches move in a shift)
+    assert worst < 0.5 * pl.v_mean_max, worst
+    assert bad == 0 and not codes, (bad, codes)
