@@ -18,6 +18,13 @@ debounced and latched by the fault monitor (codes 31/32 and 33/34, docs/faults.m
   and an aged return spring make the pack carry *less* force at a position than the model, and
   they are warnings (45/47), not faults. The cushion is stiff (k1 ~ 3 MN/m), so a few hundred
   lost counts already move the bound by hundreds of N: the check needs no long debounce.
+* **Encoder speed against current and force (codes 31/32).** The screw speed that the motor
+  current and the measured force give (m_eq dv/dt = k_F i - F - friction, pulled to the encoder
+  with ``encoder_observer_tau_s``) against the encoder speed: per tick beyond
+  ``encoder_speed_residual_m_per_s`` (lost pulses), or as the mean over
+  ``encoder_speed_mean_ticks`` consecutive fresh sensor frames beyond ``encoder_speed_mean_m_per_s``
+  (a screw persistently slower than its current says, e.g. at 10 % of its speed, whose per-tick
+  residual stays below the lost-pulse limit; the mean telescopes the count quantisation).
 * **Seized actuator (codes 33/34).** While the actuator is under closed-loop current control,
   the motor force k_F i (i: the commanded current through the driver's first-order current
   loop, ``current_loop_tau_s``) minus the measured output force is the unbalance F_net on the

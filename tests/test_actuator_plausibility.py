@@ -448,6 +448,9 @@ def _raw(variant="brdct"):
     ("encoder_stop_counts", 2.5, "encoder_stop_counts"),
     ("seize_travel_counts", 0.0, "seize_travel_counts"),
     ("seize_net_force_N", -1.0, "seize_net_force_N"),
+    ("encoder_speed_mean_m_per_s", 0.0, "encoder_speed_mean_m_per_s"),
+    ("encoder_speed_mean_ticks", 1, "encoder_speed_mean_ticks"),      # a mean of one tick is the per-tick check
+    ("encoder_speed_mean_ticks", 10.5, "encoder_speed_mean_ticks"),
 ])
 def test_fault_detection_section_is_validated(key, value, match):
     """Bad thresholds are refused with the file, section and field named."""
