@@ -3,7 +3,7 @@ but persistently slower than its motor current and the measured force say, by le
 per-tick encoder speed limit. The actuator plausibility's window mean of the speed residual over
 consecutive fresh sensor frames finds it; the per-tick check (25 mm/s) alone did not: on the
 conventional pack in the inertia phase the loop keeps the slowed screw moving at 10-20 mm/s and the
-per-tick residual stayed at 10-18 mm/s (undetected on 5173fe4)."""
+per-tick residual stayed at 10-18 mm/s (undetected on a3e90b7)."""
 from __future__ import annotations
 
 import math
@@ -154,7 +154,7 @@ def test_a_sensor_gap_empties_the_window(variant):
 
 def test_conventional_slow_actuator_in_the_inertia_phase_is_detected_within_20_ms():
     """The campaign row (lockstep bench, launch + up-shift, clutch 2 at 10 % speed 50 ms into the
-    inertia phase): code 32 within 20 ms, FAULT_SAFE and the safe state; undetected on 5173fe4."""
+    inertia phase): code 32 within 20 ms, FAULT_SAFE and the safe state; undetected on a3e90b7."""
     from firmware_py import fault_monitor as fm
     from tools.analysis.fault_campaign import run_case
     row = run_case("actuator_slow", "inertia", "conventional")
