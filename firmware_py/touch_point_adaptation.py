@@ -76,6 +76,11 @@ class TouchPointAdaptationLimits:
     launch_deadband_q: float = 0.001    # eq 15 vs the balance agree to ~3-5 Nm (force-sensor part
                                         # friction): ~0.0005 rad; smaller offsets are left alone
     launch_filter_hz: float = 1.0       # estimate filter: below the shuffle, the map moves slowly
+    # eq-10 tracking (packs without eq 15, ``_track_eq10``): every phase but LAUNCH, both clutches
+    eq10_rate_q_per_s: float = 0.04     # map change rate [rad/s] (~2.1 mm/s of plate travel): a
+                                        # 0.21 mm wear step is followed in ~0.1 s, inside LOCKUP's 0.3 s
+    eq10_filter_hz: float = 10.0        # estimate filter: the force sensor's part friction and noise
+    eq10_stop_q: float = 0.0001         # tracking stops this close to the estimate [rad]
 
     def for_pack(self, compression_per_q: float) -> "TouchPointAdaptationLimits":
         """These limits for a pack whose coordinate q gives plate travel compression_per_q * q
@@ -87,7 +92,8 @@ class TouchPointAdaptationLimits:
             self, min_approach_q=self.min_approach_q * f, max_step_q=self.max_step_q * f,
             max_offset_q=self.max_offset_q * f, deadband_q=self.deadband_q * f,
             late_push_q=self.late_push_q * f, launch_rate_q_per_s=self.launch_rate_q_per_s * f,
-            launch_deadband_q=self.launch_deadband_q * f)
+            launch_deadband_q=self.launch_deadband_q * f, eq10_rate_q_per_s=self.eq10_rate_q_per_s * f,
+            eq10_stop_q=self.eq10_stop_q * f)
 
 
 class ClutchTouchPointEstimator:
@@ -217,6 +223,13 @@ class TouchPointAdaptation:
         self.launch_changes = 0     # launches that moved the clutch-1 map
         self._q_bal_fresh = True
         self._moving = False        # tracking the balance estimate (this launch)
+        # eq-10 tracking of both clutches (conventional pack, ``_track_eq10``): per clutch the
+        # filtered estimate [q], a fresh filter, tracking under way, the map at its start
+        self.q_eq10 = [obs1.maps.q_touch, obs2.maps.q_touch]
+        self._eq10_fresh = [True, True]
+        self._eq10_moving = [False, False]
+        self._eq10_q0 = [0.0, 0.0]
+        self.eq10_changes = 0       # tracking episodes that moved a map
 
     def update_launch(self, launching: bool, idle: bool, w_ps: float, T_req: float,
                       J_ps: float, dt: float, tick: int) -> None:
@@ -239,6 +252,11 @@ class TouchPointAdaptation:
         if idle and -0.05 < T_req < 0.05:
             self.w_idle += (w_ps - self.w_idle) * a if self.w_idle > 0.0 else w_ps
         e = self.est[0]
+        if not e.ball_ramp:
+            # clutch 1 in LAUNCH is the balance branch's below; everything else is tracked here
+            if not launching:
+                self._track_eq10(0, dt, tick)
+            self._track_eq10(1, dt, tick)
         m = e.maps
         e.launch_mode = launching
         if not launching:
@@ -299,6 +317,72 @@ class TouchPointAdaptation:
         new = e.within_range(m.q_touch + d)
         if new != m.q_touch:
             self._set_q_touch(0, new)
+
+    def _track_eq10(self, k: int, dt: float, tick: int) -> None:
+        """Kiss-point tracking of clutch k on a pack without eq 15 (conventional, eq 10), in any
+        phase while its map claims contact (N_map > N_min): the force sensor reads N + F_s whatever
+        the torque and mu (eq 10: nothing self-energises), so N_meas = F_a - F_s(q) and the inverted
+        cushion map give the touch point q - N^-1(N_meas) / c at once; no contact felt while the map
+        claims some puts it beyond q (``late_push_q``). Why on a loaded clutch and not only on the
+        approach: facing wear (sec 4) can arrive while the clutch is closed (the campaign's step in
+        a shift or in the lock-up), and an eq-34 clamp on the old map then carries a fraction of the
+        torque it is sized for: the lock-up slip does not close (code 2) and an on-coming clutch
+        flares into a tie-up. A nominal pack stays inside ``launch_deadband_q`` (the force sensor
+        agrees with the map to ~35 N, part friction while the screw moves: ~0.01 mm of plate
+        travel), so its maps are never touched; past it the map follows the filtered estimate at
+        ``eq10_rate_q_per_s`` (no step for the eq-34 position loop) until within ``eq10_stop_q``,
+        bounded to ``max_offset_q`` from the calibration. The start of each episode raises the
+        TOUCH_POINT warning (``adapted``); its net change is logged when it ends."""
+        o = self.obs[k]
+        e = self.est[k]
+        m = e.maps
+        lim = self.lim
+        if not o.N > o.N_min:
+            self._eq10_fresh[k] = True
+            self._end_eq10(k, tick)
+            return
+        n_meas = o.F_a - o.F_s
+        q = o.theta_br
+        if n_meas > 0.0:
+            q_est = q - m.compression_from_normal_force(n_meas) / m.compression_per_q
+        else:
+            q_est = q + lim.late_push_q
+        if self._eq10_fresh[k]:
+            self._eq10_fresh[k] = False
+            qf = q_est
+        else:
+            b = 2.0 * math.pi * lim.eq10_filter_hz * dt
+            qf = self.q_eq10[k]
+            qf += (q_est - qf) * (b if b < 1.0 else 1.0)
+        self.q_eq10[k] = qf
+        d = qf - m.q_touch
+        if not self._eq10_moving[k]:
+            db = lim.launch_deadband_q
+            if -db < d < db:
+                return
+            self._eq10_moving[k] = True
+            self._eq10_q0[k] = m.q_touch
+            self.adapted = True
+        elif -lim.eq10_stop_q < d < lim.eq10_stop_q:
+            self._end_eq10(k, tick)
+            return
+        step = lim.eq10_rate_q_per_s * dt
+        if d > step:
+            d = step
+        elif d < -step:
+            d = -step
+        new = e.within_range(m.q_touch + d)
+        if new != m.q_touch:
+            self._set_q_touch(k, new)
+
+    def _end_eq10(self, k: int, tick: int) -> None:
+        """End of an eq-10 tracking episode of clutch k: log its net change."""
+        if self._eq10_moving[k]:
+            self._eq10_moving[k] = False
+            q = self.est[k].maps.q_touch
+            if q != self._eq10_q0[k]:
+                self.eq10_changes += 1
+                self.log.append((tick, k + 1, self.q_eq10[k], q))
 
     def update(self, tick: int, between_shifts: bool, open1: bool, open2: bool) -> None:
         """One tick after the observers' update."""
