@@ -81,6 +81,11 @@ class TouchPointAdaptationLimits:
                                         # 0.21 mm wear step is followed in ~0.1 s, inside LOCKUP's 0.3 s
     eq10_filter_hz: float = 10.0        # estimate filter: the force sensor's part friction and noise
     eq10_stop_q: float = 0.0001         # tracking stops this close to the estimate [rad]
+    eq10_approach_q_per_s: float = 0.1  # "moving towards the disk": faster than this [rad/s]
+                                        # (~5.3 mm/s of plate travel, 21 mm/s of conventional
+                                        # release travel; an engagement approaches at 60 mm/s of
+                                        # release travel, an engaged clutch the wear let go creeps
+                                        # in at ~7 mm/s: campaign, conventional torque phase)
 
     def for_pack(self, compression_per_q: float) -> "TouchPointAdaptationLimits":
         """These limits for a pack whose coordinate q gives plate travel compression_per_q * q
@@ -93,7 +98,7 @@ class TouchPointAdaptationLimits:
             max_offset_q=self.max_offset_q * f, deadband_q=self.deadband_q * f,
             late_push_q=self.late_push_q * f, launch_rate_q_per_s=self.launch_rate_q_per_s * f,
             launch_deadband_q=self.launch_deadband_q * f, eq10_rate_q_per_s=self.eq10_rate_q_per_s * f,
-            eq10_stop_q=self.eq10_stop_q * f)
+            eq10_stop_q=self.eq10_stop_q * f, eq10_approach_q_per_s=self.eq10_approach_q_per_s * f)
 
 
 class ClutchTouchPointEstimator:
@@ -229,6 +234,8 @@ class TouchPointAdaptation:
         self._eq10_fresh = [True, True]
         self._eq10_moving = [False, False]
         self._eq10_q0 = [0.0, 0.0]
+        self._eq10_none = [0, 0]    # consecutive ticks without contact where the map claims some
+        self._eq10_q_prev = [0.0, 0.0]   # last tick's q (moving towards the disk or not)
         self.eq10_changes = 0       # tracking episodes that moved a map
 
     def update_launch(self, launching: bool, idle: bool, w_ps: float, T_req: float,
@@ -339,13 +346,45 @@ class TouchPointAdaptation:
         lim = self.lim
         if not o.N > o.N_min:
             self._eq10_fresh[k] = True
+            self._eq10_none[k] = 0
+            self._eq10_q_prev[k] = o.theta_br
             self._end_eq10(k, tick)
             return
         n_meas = o.F_a - o.F_s
         q = o.theta_br
-        if n_meas > 0.0:
+        q_prev = self._eq10_q_prev[k]
+        self._eq10_q_prev[k] = q
+        if n_meas > lim.kiss_excess_N:
+            self._eq10_none[k] = 0
             q_est = q - m.compression_from_normal_force(n_meas) / m.compression_per_q
         else:
+            # the map claims more than N_min and the sensor feels no contact (no more than the
+            # approach's kiss_excess_N above the spring: part friction and offset): the disk lies
+            # beyond q. A clutch moving towards it faster than ``eq10_approach_q_per_s`` (an
+            # engagement: the launch clutch, the
+            # on-coming clutch) carries nothing a step could disturb: after confirm_ticks the map
+            # jumps to just beyond q (a kiss-point search: the loop's target moves on with it
+            # until contact shows) instead of crawling there at the rate limit while the clutch
+            # slips open. A clutch not moving in (an engaged clutch that the wear let go, or one
+            # being released) is only followed at the rate limit: a step would put its estimated
+            # torque at 0 at once, and the phase machine would release an off-going clutch that
+            # the next ticks of tracking bring back into contact
+            if q - q_prev > lim.eq10_approach_q_per_s * dt:
+                c = self._eq10_none[k] + 1
+                self._eq10_none[k] = c
+                if c >= lim.confirm_ticks:
+                    new = e.within_range(q + lim.late_push_q)
+                    if new > m.q_touch:
+                        if not self._eq10_moving[k]:
+                            self._eq10_moving[k] = True
+                            self._eq10_q0[k] = m.q_touch
+                            self.adapted = True
+                        self._set_q_touch(k, new)
+                        self.q_eq10[k] = new
+                        self._eq10_fresh[k] = True
+                    return
+            else:
+                self._eq10_none[k] = 0
             q_est = q + lim.late_push_q
         if self._eq10_fresh[k]:
             self._eq10_fresh[k] = False
