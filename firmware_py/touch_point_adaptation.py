@@ -236,6 +236,7 @@ class TouchPointAdaptation:
         self._eq10_q0 = [0.0, 0.0]
         self._eq10_none = [0, 0]    # consecutive ticks without contact where the map claims some
         self._eq10_q_prev = [0.0, 0.0]   # last tick's q (moving towards the disk or not)
+        self._eq10_search = [False, False]   # a kiss-point search (map jump) under way
         self.eq10_changes = 0       # tracking episodes that moved a map
 
     def update_launch(self, launching: bool, idle: bool, w_ps: float, T_req: float,
@@ -348,7 +349,11 @@ class TouchPointAdaptation:
             self._eq10_fresh[k] = True
             self._eq10_none[k] = 0
             self._eq10_q_prev[k] = o.theta_br
-            self._end_eq10(k, tick)
+            # a kiss-point search under way stays open while the clutch is at the disk (the jump
+            # put the map past it, where it claims no contact): the contact that the loop finds
+            # next refines the jump's estimate; a clutch moving back off the disk ends it
+            if not (self._eq10_search[k] and o.theta_br > m.q_touch - lim.min_approach_q):
+                self._end_eq10(k, tick)
             return
         n_meas = o.F_a - o.F_s
         q = o.theta_br
@@ -382,6 +387,7 @@ class TouchPointAdaptation:
                         self._set_q_touch(k, new)
                         self.q_eq10[k] = new
                         self._eq10_fresh[k] = True
+                        self._eq10_search[k] = True
                     return
             else:
                 self._eq10_none[k] = 0
@@ -416,6 +422,7 @@ class TouchPointAdaptation:
 
     def _end_eq10(self, k: int, tick: int) -> None:
         """End of an eq-10 tracking episode of clutch k: log its net change."""
+        self._eq10_search[k] = False
         if self._eq10_moving[k]:
             self._eq10_moving[k] = False
             q = self.est[k].maps.q_touch

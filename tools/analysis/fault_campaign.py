@@ -103,7 +103,13 @@ EXPECTED_VARIANT = {"conventional": {
     # before); the residual's mean over 10 consecutive fresh frames is beyond 7.5 mm/s
     # (actuator_plausibility._window): 32 at 5 ms; issue 11 sec 4 asks 20 ms
     ("actuator_slow", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 20.0),
-    **{(c, p): (0, NONE, math.inf) for c in ("clutch_wear", "spring_ageing", "mu_step") for p in PHASES},
+    **{(c, p): (0, NONE, math.inf) for c in ("spring_ageing", "mu_step") for p in PHASES},
+    # facing wear (0.84 mm of release travel, both clutches): the force sensor reads N + F_s (eq 10)
+    # whatever the torque, so the touch-point adaptation's eq-10 tracking re-identifies the kiss
+    # point of a loaded clutch (touch_point_adaptation._track_eq10): warning 46 within 5-70 ms.
+    # Before it the eq-34 clamp on the old map carried ~1/3 of its torque: the launch missed its
+    # lock-up limit (code 2 at 271 ms, FAULT_SAFE) and the inertia row tied up (-27.9 Nm)
+    **{("clutch_wear", p): (fm.WARN_TOUCH_POINT, WARN, 100.0) for p in PHASES},
     ("hot_disk", "torque"): (0, NONE, math.inf),
     ("hot_disk", "inertia"): (0, NONE, math.inf),
 }}
