@@ -206,3 +206,39 @@ def test_bench_wear_in_the_launch_moves_the_map_onto_the_worn_touch_point():
         b.close()
     assert engaged
     assert m.q_touch - q_cal == pytest.approx(WEAR_XP, abs=0.03e-3)
+
+
+def test_the_tracking_ticks_are_allocation_free():
+    """The campaign's launch wear row, every firmware tick traced by the allocation checker
+    (tests/_alloc.py, as tests/test_tick_allocation_trace.py) until ENGAGED: the kiss-point
+    search, the rate-limited tracking and the episode bookkeeping create nothing in the tick
+    but the one log tuple per episode the adaptation documents (KNOWN allows it)."""
+    from _alloc import TickAllocationChecker, register_codec_sources
+    from brdct_common.bus_faults import BusFaultInjector
+    from plant_sim.fault_injection import FaultEvent, campaign_scenario
+    from test_tick_allocation_trace import KNOWN, TracedRun
+    from tools.run.inprocess import InProcessBench
+
+    chk = TickAllocationChecker(allow=KNOWN)     # KNOWN allows the adaptation's log tuple
+    run = TracedRun(chk)
+    b = InProcessBench("upshift-validation", variant="conventional")
+    register_codec_sources(b.fw_node.codebook)
+    sc = campaign_scenario([FaultEvent("clutch_wear", trigger="launch", delay_s=0.03, clutch=1,
+                                       value=math.nan)])
+    sched = sc.fault_schedule
+    sched.bus_plant = BusFaultInjector("tx", tick_s=b.plant.bench.tick_s, seed=7).attach(b.plant_node)
+    sched.bus_firmware = BusFaultInjector("tx", tick_s=b.plant.bench.tick_s, seed=8).attach(b.fw_node)
+    b.plant.scenario = sc
+    b.plant.fault_schedule = sched
+    b.plant.start()
+    st = b.app.state
+    m = b.app.control.act1.maps
+    q0 = m.q_touch
+    hook = lambda fw, t, k: run.tick(b, t, k)  # noqa: E731
+    try:
+        while b.step(hook) and st.pout.phase != int(Phase.ENGAGED):
+            pass
+    finally:
+        b.close()
+    assert m.q_touch - q0 > 0.15e-3                 # the search and the tracking ran
+    chk.assert_clean()
