@@ -43,6 +43,16 @@ the same estimate without the balance. A kiss point met on the approach (the est
 applied at once in LAUNCH (gain 1, launch deadband). The limits are given in the BR-DCT's
 theta_BR and converted to the other pack's coordinate by plate travel (``for_pack``).
 
+Conventional pack, every phase but LAUNCH, both clutches (``_track_eq10``). Eq 10 makes the force
+sensor a normal-force sensor, N = F_a - F_s, whatever the torque and mu: on every tick a clutch's
+map claims contact, the inverted cushion map turns it into a touch point. Past the launch
+deadband the map follows it (filtered, rate-limited, bounded to ``max_offset_q``); a clutch moving
+in without contact where the map claims some has its map moved past it at once (a kiss-point
+search). This is what re-identifies a kiss point that wear moves while the clutch is loaded or
+travelling to the disk (the standstill lock-up, when LAUNCH ends at its first tick; a shift's
+clutches), where the approach estimate and the LAUNCH balance never run. Warning 46 at the start
+of each change, one log tuple at its end.
+
 Per-tick ``update`` and ``update_launch`` are allocation-free; the log grows by one tuple per
 applied step.
 """
@@ -366,14 +376,13 @@ class TouchPointAdaptation:
             # the map claims more than N_min and the sensor feels no contact (no more than the
             # approach's kiss_excess_N above the spring: part friction and offset): the disk lies
             # beyond q. A clutch moving towards it faster than ``eq10_approach_q_per_s`` (an
-            # engagement: the launch clutch, the
-            # on-coming clutch) carries nothing a step could disturb: after confirm_ticks the map
-            # jumps to just beyond q (a kiss-point search: the loop's target moves on with it
-            # until contact shows) instead of crawling there at the rate limit while the clutch
-            # slips open. A clutch not moving in (an engaged clutch that the wear let go, or one
-            # being released) is only followed at the rate limit: a step would put its estimated
-            # torque at 0 at once, and the phase machine would release an off-going clutch that
-            # the next ticks of tracking bring back into contact
+            # engagement: the launch clutch, the on-coming clutch) carries nothing a step could
+            # disturb: after confirm_ticks the map jumps to just beyond q (a kiss-point search:
+            # the loop's target moves on with it until contact shows) instead of crawling there
+            # at the rate limit while the clutch slips open. A clutch not moving in (an engaged
+            # clutch that the wear let go, or one being released) is only followed at the rate
+            # limit: a step would put its estimated torque at 0 at once, and the phase machine
+            # would release an off-going clutch that the next ticks bring back into contact
             if q - q_prev > lim.eq10_approach_q_per_s * dt:
                 c = self._eq10_none[k] + 1
                 self._eq10_none[k] = c
