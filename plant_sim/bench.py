@@ -204,15 +204,18 @@ class Bench:
         """Motor current loop, screw force, load and friction; semi-implicit Euler, end stops.
         ``normal_force``: N at act.x, computed at the start of this substep."""
         pa = self.params.actuator
-        act.current += (act.current_cmd - act.current) * (h / pa.current_loop_tau)
+        current = act.current
+        current += (act.current_cmd - current) * (h / pa.current_loop_tau)
         lim = pa.current_limit
-        if act.current > lim:
-            act.current = lim
-        elif act.current < -lim:
-            act.current = -lim
-        f_m = self.screw_gain * act.current
+        if current > lim:
+            current = lim
+        elif current < -lim:
+            current = -lim
+        act.current = current
+        f_m = self.screw_gain * current
         act.force_motor = f_m
-        load = self.pack.load_force(act.x, normal_force, torque)
+        x = act.x
+        load = self.pack.load_force(x, normal_force, torque)
         act.load = load
         if act.stalled:
             act.v = 0.0
@@ -234,7 +237,7 @@ class Bench:
             v_new = vmax
         elif v_new < -vmax:
             v_new = -vmax
-        x = act.x + h * v_new
+        x = x + h * v_new
         if x <= pa.travel_min:
             x = pa.travel_min
             if v_new < 0.0:
@@ -416,20 +419,36 @@ class Bench:
         pack = self.pack
         f1 = self.friction1
         f2 = self.friction2
+        act1 = self.act1
+        act2 = self.act2
+        i1 = self.i1
+        i2 = self.i2
+        # the substeps and models bound once per tick, not once per substep
+        normal_force = pack.normal_force
+        mu1_of = f1.kinetic_static
+        mu2_of = f2.kinetic_static
+        power_source = self._power_source_substep
+        drivetrain = self._drivetrain_substep
+        actuator = self._actuator_substep
+        thermal = self._thermal_substep
         for _ in range(self.substeps):
-            self.N1 = pack.normal_force(self.act1.x)
-            self.N2 = pack.normal_force(self.act2.x)
-            s1 = self.w_ps - self.i1 * self.w_d
-            s2 = self.w_ps - self.i2 * self.w_d
+            N1 = normal_force(act1.x)
+            N2 = normal_force(act2.x)
+            self.N1 = N1
+            self.N2 = N2
+            w_ps = self.w_ps
+            w_d = self.w_d
+            s1 = w_ps - i1 * w_d
+            s2 = w_ps - i2 * w_d
             # also the static mu at the same temperature and N, for _clutch_torques
-            self.mu1 = f1.kinetic_static(s1 if s1 >= 0.0 else -s1, self.temp1, self.N1)
-            self.mu2 = f2.kinetic_static(s2 if s2 >= 0.0 else -s2, self.temp2, self.N2)
-            self._power_source_substep(h)
-            self._drivetrain_substep(h)
+            self.mu1 = mu1_of(s1 if s1 >= 0.0 else -s1, self.temp1, N1)
+            self.mu2 = mu2_of(s2 if s2 >= 0.0 else -s2, self.temp2, N2)
+            power_source(h)
+            drivetrain(h)
             # act.x has not moved since N1/N2 were computed above
-            self._actuator_substep(self.act1, self.N1, self.T_c1, h)
-            self._actuator_substep(self.act2, self.N2, self.T_c2, h)
-            self._thermal_substep(h)
+            actuator(act1, N1, self.T_c1, h)
+            actuator(act2, N2, self.T_c2, h)
+            thermal(h)
         # self-locking (constraint 1 violated): the ramp closes itself under positive torque
         if self.T_c1 > 0.0 and not self.stuck1 and pack.self_locks(self.mu1):
             if not self.flags & FLAG_SELF_LOCK_C1:
