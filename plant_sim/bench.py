@@ -250,21 +250,33 @@ class Bench:
         act.v = v_new
         self.energy_dissipated += h * abs(v_new) * fc
 
-    def _clutch_torques(self, T_ps: float, T_d: float) -> None:
-        """Stick-slip solve of both clutches; sets T_c1, T_c2, stuck flags and accelerations."""
+    def _drivetrain_substep(self, h: float) -> None:
+        """Stick-slip solve of both clutches (T_c1, T_c2, stuck flags), then the drivetrain's
+        semi-implicit Euler step (module docstring) and the vehicle's stick-slip.
+
+        One function for both (they run twice per tick): the solve's results stay in locals
+        instead of a round trip through the attributes and a call per substep."""
+        T_ps = self.T_ps
+        T_d = self.k_d * self.twist + self.c_d * (self.w_d - self.w_v)
+        self.T_d = T_d
         i1 = self.i1
         i2 = self.i2
         J_ps = self.J_ps
         J_out = self.J_out
-        s1 = self.w_ps - i1 * self.w_d
-        s2 = self.w_ps - i2 * self.w_d
+        w_ps0 = self.w_ps
+        w_d0 = self.w_d
+        N1 = self.N1
+        N2 = self.N2
+        # --- stick-slip solve (Karnopp, module docstring)
+        s1 = w_ps0 - i1 * w_d0
+        s2 = w_ps0 - i2 * w_d0
         eps = self.stick_speed
         R_c = self.R_c
         # static mu at temp and N of this substep (Bench.step's kinetic_static)
-        cap1 = self.friction1.last_static * R_c * self.N1
-        cap2 = self.friction2.last_static * R_c * self.N2
-        kin1 = self.mu1 * R_c * self.N1
-        kin2 = self.mu2 * R_c * self.N2
+        cap1 = self.friction1.last_static * R_c * N1
+        cap2 = self.friction2.last_static * R_c * N2
+        kin1 = self.mu1 * R_c * N1
+        kin2 = self.mu2 * R_c * N2
         c1 = -eps < s1 < eps and cap1 > 0.0
         c2 = -eps < s2 < eps and cap2 > 0.0
         stuck1 = False
@@ -309,45 +321,30 @@ class Bench:
         self.T_c2 = T2
         self.stuck1 = stuck1
         self.stuck2 = stuck2
-
-    def _drivetrain_substep(self, h: float) -> None:
-        T_ps = self.T_ps
-        T_d = self.k_d * self.twist + self.c_d * (self.w_d - self.w_v)
-        self.T_d = T_d
-        self._clutch_torques(T_ps, T_d)
-        T1 = self.T_c1
-        T2 = self.T_c2
-        i1 = self.i1
-        i2 = self.i2
-        w_ps0 = self.w_ps
-        w_d0 = self.w_d
-        if self.stuck1 and self.stuck2:
+        # --- drivetrain (eqs 21, 22, 26)
+        if stuck1 and stuck2:
             a_ps = 0.0
             a_d = 0.0
         else:
-            a_ps = (T_ps - T1 - T2) / self.J_ps
-            a_d = (i1 * T1 + i2 * T2 - T_d) / self.J_out
+            a_ps = (T_ps - T1 - T2) / J_ps
+            a_d = (i1 * T1 + i2 * T2 - T_d) / J_out
         w_ps = w_ps0 + h * a_ps
         w_d = w_d0 + h * a_d
-        J_ps = self.J_ps
-        J_out = self.J_out
-        if self.stuck1:
+        if stuck1:
             w_d = (J_out * w_d + i1 * J_ps * w_ps) / (J_out + i1 * i1 * J_ps)
             w_ps = i1 * w_d
-        elif self.stuck2:
+        elif stuck2:
             w_d = (J_out * w_d + i2 * J_ps * w_ps) / (J_out + i2 * i2 * J_ps)
             w_ps = i2 * w_d
         else:
             # a slipping clutch whose slip changes sign within the step sticks at zero slip
             # (momentum-conserving projection); the next step's stick test decides
-            s1_0 = w_ps0 - i1 * w_d0
             s1_1 = w_ps - i1 * w_d
-            s2_0 = w_ps0 - i2 * w_d0
             s2_1 = w_ps - i2 * w_d
-            if self.N1 > 0.0 and s1_0 * s1_1 < 0.0:
+            if N1 > 0.0 and s1 * s1_1 < 0.0:
                 w_d = (J_out * w_d + i1 * J_ps * w_ps) / (J_out + i1 * i1 * J_ps)
                 w_ps = i1 * w_d
-            elif self.N2 > 0.0 and s2_0 * s2_1 < 0.0:
+            elif N2 > 0.0 and s2 * s2_1 < 0.0:
                 w_d = (J_out * w_d + i2 * J_ps * w_ps) / (J_out + i2 * i2 * J_ps)
                 w_ps = i2 * w_d
         self.w_ps = w_ps
@@ -356,6 +353,7 @@ class Bench:
         w_v = self.w_v
         resist = self.brake_cmd + self.roll_torque
         F = T_d - self.T_grade          # drive torque net of the road grade (0 on the flat)
+        energy = self.energy_dissipated
         if w_v == 0.0 and -resist <= F <= resist:
             self.vehicle_stuck = True
             self.T_v = F
@@ -370,14 +368,15 @@ class Bench:
             if w_v * w_new < 0.0 or (w_v == 0.0 and (F - T_v) * w_new < 0.0):
                 w_new = 0.0
             self.w_v = w_new
-            self.energy_dissipated += h * abs(self.w_v) * resist
-        self.twist += h * (self.w_d - self.w_v)
+            w_v = w_new
+            energy += h * abs(w_new) * resist
+        self.twist += h * (w_d - w_v)
         # energy bookkeeping (diagnostic, for the conservation test)
-        s1 = self.w_ps - i1 * self.w_d
-        s2 = self.w_ps - i2 * self.w_d
-        dv = self.w_d - self.w_v
-        self.energy_dissipated += h * (T1 * s1 + T2 * s2 + self.c_d * dv * dv)
-        self.work_in += h * T_ps * self.w_ps
+        s1 = w_ps - i1 * w_d
+        s2 = w_ps - i2 * w_d
+        dv = w_d - w_v
+        self.energy_dissipated = energy + h * (T1 * s1 + T2 * s2 + self.c_d * dv * dv)
+        self.work_in += h * T_ps * w_ps
 
     def _power_source_substep(self, h: float) -> None:
         ps = self.params.power_source

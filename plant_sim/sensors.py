@@ -67,54 +67,75 @@ class BenchSensors:
         self.force_saturated = False
         self.torque_saturated = False
 
-    def _force(self, k: int, act, dt: float) -> float:
+    def sample(self, bench) -> None:
+        """Sample every sensor of ``bench`` (once per tick, in place). Encoder: travel to
+        counts minus lost pulses. Force sensor: part friction, noise, drift, faults, range,
+        then :func:`quantise`'s rounding. Torque sensors: range, then the same rounding.
+        Written out, not called per sensor: nine calls per tick fewer on the plant's path."""
+        dt = bench.tick_s
         p = self.p
         f = self.faults
-        true = act.load
-        self.force_true[k] = true
-        # part friction between sensor and pack: proportional to force, sign of the motion
-        meas = true * (1.0 + p.force_part_friction * math.tanh(act.v / p.force_friction_speed))
-        noise = p.force_noise + f.force_noise_N[k]
-        if noise > 0.0:
-            meas += self.rng.gauss(0.0, noise)
-        self._drift[k] += f.force_drift_N_per_s[k] * dt
-        meas += self._drift[k]
-        if f.force_stuck[k]:
-            meas = f.force_stuck_value[k]
-        lim = p.force_range
-        if f.force_saturate[k]:
-            meas = lim
-        if meas > lim or meas < -lim:
-            self.force_saturated = True
-            meas = lim if meas > 0.0 else -lim
-        return quantise(meas, self.force_step)
-
-    def _torque(self, value: float) -> float:
-        lim = self.p.torque_range
-        if value > lim or value < -lim:
-            self.torque_saturated = True
-            value = lim if value > 0.0 else -lim
-        return quantise(value, self.torque_step)
-
-    def _actuator(self, k: int, act, dt: float) -> None:
-        self._lost[k] += self.faults.encoder_lost_counts_per_s[k] * dt
-        self.encoder[k] = int(math.floor(act.x * self.counts_per_m - self._lost[k]))
-        self.force[k] = self._force(k, act, dt)
-
-    def sample(self, bench) -> None:
-        dt = bench.tick_s
-        self.force_saturated = False
-        self.torque_saturated = False
-        self._actuator(0, bench.act1, dt)
-        self._actuator(1, bench.act2, dt)
-        if self.faults.speed_dropout:
+        force_true = self.force_true
+        drift = self._drift
+        lost = self._lost
+        encoder = self.encoder
+        force = self.force
+        counts_per_m = self.counts_per_m
+        part = p.force_part_friction
+        v_fric = p.force_friction_speed
+        flim = p.force_range
+        fstep = self.force_step
+        saturated = False
+        for k in (0, 1):                     # a constant tuple: no container built per tick
+            act = bench.act1 if k == 0 else bench.act2
+            lost[k] += f.encoder_lost_counts_per_s[k] * dt
+            encoder[k] = int(math.floor(act.x * counts_per_m - lost[k]))
+            true = act.load
+            force_true[k] = true
+            # part friction between sensor and pack: proportional to force, sign of the motion
+            meas = true * (1.0 + part * math.tanh(act.v / v_fric))
+            noise = p.force_noise + f.force_noise_N[k]
+            if noise > 0.0:
+                meas += self.rng.gauss(0.0, noise)
+            drift[k] += f.force_drift_N_per_s[k] * dt
+            meas += drift[k]
+            if f.force_stuck[k]:
+                meas = f.force_stuck_value[k]
+            if f.force_saturate[k]:
+                meas = flim
+            if meas > flim or meas < -flim:
+                saturated = True
+                meas = flim if meas > 0.0 else -flim
+            force[k] = round(meas / fstep) * fstep
+        self.force_saturated = saturated
+        if f.speed_dropout:
             self.w_ps = self.w_c1 = self.w_c2 = self.w_wheel = 0.0
         else:
             self.w_ps = bench.w_ps
             self.w_c1 = bench.i1 * bench.w_d
             self.w_c2 = bench.i2 * bench.w_d
             self.w_wheel = bench.w_v
-        self.T_ps = self._torque(bench.T_ps)
-        self.T_c1 = self._torque(bench.T_c1)
-        self.T_c2 = self._torque(bench.T_c2)
-        self.T_d = self._torque(bench.T_d)
+        tlim = p.torque_range
+        tstep = self.torque_step
+        sat = False
+        value = bench.T_ps
+        if value > tlim or value < -tlim:
+            sat = True
+            value = tlim if value > 0.0 else -tlim
+        self.T_ps = round(value / tstep) * tstep
+        value = bench.T_c1
+        if value > tlim or value < -tlim:
+            sat = True
+            value = tlim if value > 0.0 else -tlim
+        self.T_c1 = round(value / tstep) * tstep
+        value = bench.T_c2
+        if value > tlim or value < -tlim:
+            sat = True
+            value = tlim if value > 0.0 else -tlim
+        self.T_c2 = round(value / tstep) * tstep
+        value = bench.T_d
+        if value > tlim or value < -tlim:
+            sat = True
+            value = tlim if value > 0.0 else -tlim
+        self.T_d = round(value / tstep) * tstep
+        self.torque_saturated = sat
