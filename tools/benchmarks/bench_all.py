@@ -12,7 +12,9 @@ shared and noisy: read ratios and medians, never a single number):
 - in-process lockstep bench, sim time / wall time; baseline: the same run on the stock
   ``virtual`` bus;
 - two-process lockstep over ``brdct_unix`` (``brdct bench``), the plant's speed_vs_realtime;
-  baseline: real time (1x).
+  baseline: real time (1x);
+- bytecodes per in-process tick (``tick_instructions --opcodes``; firmware_py's share apart),
+  the one figure here that the host's load does not move (``--no-opcodes`` skips it).
 
 Numbers only; no assertion on any time.
 """
@@ -172,10 +174,35 @@ def codec_ratio(n: int) -> tuple[float, str, list]:
     return worst[0], worst[1], rows
 
 
+OPCODE_WARMUP = 200
+OPCODE_TICKS = 1000
+# firmware_py's functions apart; brdct_common's codecs, bus and receive supervision serve both
+# nodes and are counted with the plant
+_FIRMWARE_DIR = "firmware_py"
+
+
+def opcodes_per_tick() -> tuple[float, float]:
+    """Bytecodes per in-process lockstep tick (all, and those in firmware_py's functions),
+    counted over OPCODE_TICKS ticks after OPCODE_WARMUP untraced ones."""
+    from tools.benchmarks.tick_instructions import count_opcodes
+    from tools.run.inprocess import InProcessBench
+    bench = InProcessBench(SCENARIO)
+    try:
+        while bench.tick < OPCODE_WARMUP and bench.step():
+            pass
+        counts = count_opcodes(bench, OPCODE_TICKS)
+    finally:
+        bench.close()
+    total = sum(counts.values())
+    fw = sum(n for code, n in counts.items() if f"{_FIRMWARE_DIR}/" in code.co_filename.replace("\\", "/"))
+    return total / OPCODE_TICKS, fw / OPCODE_TICKS
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="brdct benchmark all", description=__doc__.split("\n\n")[0])
     ap.add_argument("--codec-n", type=int, default=20000, help="codec iterations per message")
     ap.add_argument("--no-two-process", action="store_true", help="skip the two-process run")
+    ap.add_argument("--no-opcodes", action="store_true", help="skip the bytecode count (~20 s)")
     args = ap.parse_args(argv)
     tmp = tempfile.mkdtemp(prefix="brdct-bench-all-")
     try:
@@ -186,6 +213,7 @@ def main(argv=None) -> int:
         ip_old = inprocess_speed(stock_virtual=True)
         split = inprocess_split()
         two = None if args.no_two_process else two_process_speed(Path(tmp) / "two-process")
+        ops = None if args.no_opcodes else opcodes_per_tick()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -228,6 +256,11 @@ def main(argv=None) -> int:
             ("  projected with the application at 20 us", f"{two_proj:.2f}x real time", ">= 4x",
              f"mean tick - {app_excess * us:.1f} us"),
         ]
+    if ops is not None:
+        total, fw = ops
+        rows.append(("bytecodes per in-process tick (load independent)", f"{total:.0f}", "",
+                     f"firmware_py {fw:.0f}, the rest (plant, codecs, bus, rx supervision) {total - fw:.0f}"
+                     f" (ticks {OPCODE_WARMUP}-{OPCODE_WARMUP + OPCODE_TICKS}; tick_instructions --opcodes)"))
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     print(f"issue 10 item 2 figures ({SCENARIO}, {len(unix['full'])} firmware ticks; shared host, noisy)")
