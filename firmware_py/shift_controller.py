@@ -36,6 +36,16 @@ time run against the dense form). ``realisation="dense"`` keeps the dense form f
 
 The per-tick path (:meth:`step`) uses preallocated Python lists and floats only. This module
 imports neither tools/ nor plant_sim/; numpy is used only while loading.
+
+Straight-line kernels: at load time the modal K_inf_neg update and the weights' output and
+update are generated as straight-line Python with the coefficients as literals (like the
+codecs, brdct_common/codec.py): the same multiplications and additions in the same order as
+the loops they replace (``repr`` of a float reads back as the same float, and Python
+evaluates ``a + b * x + c * y`` left to right, as the loop accumulates), so every result is
+the same float, with no list indexing or loop bookkeeping per coefficient (the inertia
+phase's H-inf step was the firmware's largest function there: ~1460 of ~16000 bytecodes per
+lockstep tick, `python -m tools.benchmarks.tick_instructions --opcodes`).
+tests/test_hinf_kernels.py checks them bit for bit against the loops.
 """
 
 from __future__ import annotations
@@ -44,6 +54,21 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+
+def _lit(v: float) -> str:
+    """A float coefficient as a source literal that reads back as the same float."""
+    v = float(v)
+    if not math.isfinite(v):
+        raise ValueError(f"non-finite coefficient {v!r}")
+    return f"({v!r})"
+
+
+def _compile(source: str, name: str, namespace: dict, what: str):
+    """``name`` from ``source``; its file name puts it under firmware_py/ (the allocation
+    tracer's scope, tests/_alloc.py) without naming a real file."""
+    exec(compile(source, str(Path(__file__).resolve().parent / f"<hinf {what}>"), "exec"), namespace)
+    return namespace[name]
+
 
 SCHEMA = "brdct-hinf/1"
 TS_S = 0.0005
@@ -279,6 +304,27 @@ class _Siso:
         self.m = _entry_map(block)
         self.x = [0.0] * self.n
         self.xn = [0.0] * self.n
+        # straight-line output and update (module docstring); instance attributes shadow the
+        # loop forms below, which stay as their definition (tests/test_hinf_kernels.py)
+        self.output = self._output_kernel()
+        self.update = self._update_kernel()
+
+    def _output_kernel(self):
+        terms = "".join(f" + {_lit(self.C[i])} * x[{i}]" for i in range(self.n))
+        self.output_source = f"def output(q):\n    x = _x\n    return {_lit(self.D)} * q{terms}\n"
+        return _compile(self.output_source, "output", {"_x": self.x}, "weight output")
+
+    def _update_kernel(self):
+        n = self.n
+        src = ["def update(q, dw):", "    x = _x"]
+        src += [f"    x{j} = x[{j}]" for j in range(n)]
+        for i in range(n):
+            row = self.A[i]
+            terms = "".join(f" + {_lit(row[j])} * x{j}" for j in range(n))
+            src.append(f"    n{i} = {_lit(self.B[i])} * q + {_lit(self.L[i])} * dw{terms}")
+        src += [f"    x[{i}] = n{i}" for i in range(n)]
+        self.update_source = "\n".join(src) + "\n"
+        return _compile(self.update_source, "update", {"_x": self.x}, "weight update")
 
     def output(self, q: float) -> float:
         x = self.x
@@ -355,6 +401,43 @@ class HinfShiftController:
         self.T_ps_cmd = 0.0
         self.T_c2_cmd = 0.0
         self.saturated = False
+        if self._modal:
+            # the instance attribute shadows the loop form of step (module docstring)
+            self.step = self._modal_step_kernel()
+
+    def _modal_step_kernel(self):
+        """:meth:`step` of the modal realisation as straight-line code (module docstring): the
+        loops of :meth:`step` unrolled, coefficients as literals, the mode states still in
+        ``_rz``/``_czr``/``_czi`` (reset, enter and the diagnostics use them)."""
+        D00, D01, D10, D11 = self._mD
+        src = ["def step(slip_ref, slip, T_d_ref, T_d, T_ps_ff, T_c2_ff):",
+               "    e0 = slip_ref - slip",
+               "    e1 = T_d_ref - T_d",
+               f"    q0 = {_lit(D00)} * e0 + {_lit(D01)} * e1",
+               f"    q1 = {_lit(D10)} * e0 + {_lit(D11)} * e1"]
+        if self._nr:
+            src.append("    rz = _rz")
+        for i in range(self._nr):
+            src += [f"    z = rz[{i}]",
+                    f"    q0 += {_lit(self._rc0[i])} * z",
+                    f"    q1 += {_lit(self._rc1[i])} * z",
+                    f"    rz[{i}] = {_lit(self._rl[i])} * z + {_lit(self._rb0[i])} * e0 + {_lit(self._rb1[i])} * e1"]
+        if self._nc:
+            src += ["    czr = _czr", "    czi = _czi"]
+        for i in range(self._nc):
+            a = _lit(self._ca[i])
+            b = _lit(self._cb[i])
+            src += [f"    zr = czr[{i}]",
+                    f"    zi = czi[{i}]",
+                    f"    q0 += {_lit(self._cc0r[i])} * zr + {_lit(self._cc0i[i])} * zi",
+                    f"    q1 += {_lit(self._cc1r[i])} * zr + {_lit(self._cc1i[i])} * zi",
+                    f"    czr[{i}] = {a} * zr + {b} * zi + {_lit(self._cb0r[i])} * e0 + {_lit(self._cb1r[i])} * e1",
+                    f"    czi[{i}] = {a} * zi - {b} * zr + {_lit(self._cb0i[i])} * e0 + {_lit(self._cb1i[i])} * e1"]
+        src.append("    _finish(q0, q1, T_ps_ff, T_c2_ff)")
+        self.kernel_source = "\n".join(src) + "\n"
+        return _compile(self.kernel_source, "step",
+                        {"_rz": self._rz, "_czr": self._czr, "_czi": self._czi,
+                         "_finish": self._finish_step}, "K_inf_neg modal step")
 
     def _init_modal(self, m: ModalBlock | None) -> None:
         """Per-mode coefficient lists of the modal K_inf_neg (real modes, then complex pairs)."""
