@@ -87,6 +87,20 @@ class E2EStateMachine:
     def check(self, status: int) -> int:
         """E2E_SMCheck with the profile status of one reception; returns the new state."""
         state = self.state
+        if state == SM_VALID and status == P_OK:
+            # the steady state of every received frame: when the window top being replaced
+            # is also OK, E2E_SMAddStatus leaves OkCount and ErrorCount as they are and only
+            # moves the top (the general path below gives the same state and counts)
+            window = self.window
+            top = self.window_top
+            if window[top] == P_OK:
+                top += 1
+                self.window_top = 0 if top >= self.window_size else top
+                if self.error_count <= self.max_error_valid and self.ok_count >= self.min_ok_valid:
+                    return SM_VALID
+                self.state = SM_INVALID
+                self.transitions += 1
+                return SM_INVALID
         if state == SM_NODATA:
             if status != P_ERROR and status != P_NONEWDATA:
                 new = SM_INIT
