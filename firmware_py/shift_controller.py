@@ -43,8 +43,8 @@ codecs, brdct_common/codec.py): the same multiplications and additions in the sa
 the loops they replace (``repr`` of a float reads back as the same float, and Python
 evaluates ``a + b * x + c * y`` left to right, as the loop accumulates), so every result is
 the same float, with no list indexing or loop bookkeeping per coefficient (the inertia
-phase's H-inf step was the firmware's largest function there: ~1460 of ~16000 bytecodes per
-lockstep tick, `python -m tools.benchmarks.tick_instructions --opcodes`).
+phase's H-inf controller was the firmware's largest code there: 1675 of ~16500 bytecodes per
+lockstep tick before, 895 after; `python -m tools.benchmarks.tick_instructions --opcodes`).
 tests/test_hinf_kernels.py checks them bit for bit against the loops.
 """
 
