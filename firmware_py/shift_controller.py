@@ -309,6 +309,17 @@ class _Siso:
         self.output = self._output_kernel()
         self.update = self._update_kernel()
 
+    def __getstate__(self) -> dict:       # see HinfShiftController.__getstate__
+        state = dict(self.__dict__)
+        state.pop("output", None)
+        state.pop("update", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.output = self._output_kernel()
+        self.update = self._update_kernel()
+
     def _output_kernel(self):
         terms = "".join(f" + {_lit(self.C[i])} * x[{i}]" for i in range(self.n))
         self.output_source = f"def output(q):\n    x = _x\n    return {_lit(self.D)} * q{terms}\n"
@@ -403,6 +414,18 @@ class HinfShiftController:
         self.saturated = False
         if self._modal:
             # the instance attribute shadows the loop form of step (module docstring)
+            self.step = self._modal_step_kernel()
+
+    # copy / deepcopy / pickle: the kernels hold references to this instance's lists, so a
+    # copy regenerates its own instead of sharing (or failing to pickle) the original's
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("step", None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self._modal:
             self.step = self._modal_step_kernel()
 
     def _modal_step_kernel(self):

@@ -5,7 +5,9 @@ methods of the same class, over random error sequences that also drive both comm
 their limits (back-calculation active) and through bumpless re-entries and limit changes."""
 from __future__ import annotations
 
+import copy
 import os
+import pickle
 import random
 from pathlib import Path
 
@@ -101,3 +103,22 @@ def test_weight_kernels_equal_the_loops_for_every_weight(coeffs):
             fast.update(q, dw)
             ref.update(q, dw)
             assert [v.hex() for v in fast.x] == [v.hex() for v in ref.x]
+
+
+@pytest.mark.parametrize("duplicate", [copy.deepcopy, lambda c: pickle.loads(pickle.dumps(c))])
+def test_a_copied_controller_runs_its_own_state(coeffs, duplicate):
+    """The kernels refer to their controller's state lists: a deep copy (or a pickled one)
+    must step its own state, leaving the original where it was, and compute what the
+    original computes from the same state."""
+    a = HinfShiftController(coeffs)
+    a.enter(2.0, 40.0, 60.0, 30.0, 55.0, 25.0)
+    a.step(3.0, 2.0, 45.0, 40.0, 55.0, 25.0)
+    before = _state(a)
+    b = duplicate(a)
+    for _ in range(50):
+        b.step(3.0, 1.0, 50.0, 40.0, 55.0, 25.0)
+    assert _state(a) == before
+    assert b._rz is not a._rz and b._wt.x is not a._wt.x
+    for _ in range(50):
+        a.step(3.0, 1.0, 50.0, 40.0, 55.0, 25.0)
+    assert _state(a) == _state(b)
