@@ -105,12 +105,13 @@ def test_no_driver_request_is_not_a_reset():
     condition has gone (only RESET_FAULT recovers)."""
     f = _mon()
     for i in range(DEB):
-        f.update(True, 1000, 1000, 1999.0 + 0.2 * i, 100.0 + i, 50.0, True)
+        f.update(True, S.encoder_plausible_max_count + 1, 1000, _noise(i), _noise(i + 3), 50.0, True)
         f.finish_tick()
-    assert f.latched == fm.FAULT_FORCE1
+    assert f.latched == fm.FAULT_ENCODER1
     for i in range(5):
-        f.update(True, 1000, 1000, 100.0 + i, 100.0 + 2 * i, 50.0, True)
-        assert f.finish_tick() == fm.FAULT_FORCE1
+        f.update(True, 1000, 1000, _noise(i), _noise(i + 3), 50.0, True)
+        assert f.finish_tick() == fm.FAULT_ENCODER1
+    assert f.flags == 0
 
 
 def test_control_inputs_never_valid_yet_with_valid_sensors_is_no_timeout():
@@ -159,9 +160,8 @@ def test_force_at_exactly_the_plausible_limit_is_plausible(k, sign):
         v = sign * min(S.force_plausible_max_N - 1.0, 10.0 * i) + 0.3 * (i % 3)
         _tick(f, i, **{("f1" if k == 0 else "f2"): v})
     assert f.latched == 0
-    for i in range(3 * DEB):
-        v = top if i % 2 == 0 else top - sign * 0.2
-        assert _tick(f, i, **{("f1" if k == 0 else "f2"): v}) == 0
+    for i in range(3 * DEB):       # fewer than stuck_ticks identical readings
+        assert _tick(f, i, **{("f1" if k == 0 else "f2"): top}) == 0
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -206,15 +206,17 @@ def test_noise_measure_is_the_mean_magnitude_of_the_second_difference(k):
     assert f._dF_ewma[k] == pytest.approx(4.0 * a, rel=0.05)
 
 
-def test_dead_force_sensor_at_zero_from_power_on_is_stuck_after_stuck_ticks():
+@pytest.mark.parametrize("k", [0, 1])
+def test_dead_force_sensor_at_zero_from_power_on_is_stuck_after_stuck_ticks(k):
     """A sensor reading exactly 0 N from power-on (dead supply) is stuck: the condition is on
     after stuck_ticks identical readings (the reset value 0 N counts as the previous reading),
     the code latches debounce_ticks - 1 ticks later, not earlier."""
+    key = "f1" if k == 0 else "f2"
     f = _mon()
     t_latch = LIM.stuck_ticks + DEB - 1
     for i in range(t_latch - 1):
-        assert _tick(f, i, f1=0.0) == 0, i
-    assert _tick(f, 0, f1=0.0) == fm.FAULT_FORCE_STUCK1
+        assert _tick(f, i, **{key: 0.0}) == 0, i
+    assert _tick(f, 0, **{key: 0.0}) == fm.FAULT_FORCE_STUCK1 + k
 
 
 @pytest.mark.parametrize("k", [0, 1])
@@ -347,30 +349,26 @@ def test_warning_is_shown_for_exactly_the_hold_time():
     assert f.status_code == 0
 
 
+def _rx_tick(f, i, age, **kw):
+    f.update(True, 1000, 1000, _noise(i), _noise(i + 3), 50.0, True)
+    f.check_rx(_rx(**kw), True, age)
+    return f.finish_tick()
+
+
 def test_lower_warning_on_the_tick_the_higher_one_expires_replaces_it():
     """Warning 43 (late) held; warning 40 (lost) occurs on the tick 43's hold runs out: 40 shows
     (43 is no longer held), for a full hold."""
     f = _mon()
-    _tick(f, 0)
-    f.check_rx(_rx(), True, 2)
-    f.finish_tick()
-    _tick(f, 1)
-    f.check_rx(_rx(), True, 2 + LIM.late_ticks + 1)
-    f.finish_tick()
+    _rx_tick(f, 0, 2)
+    _rx_tick(f, 1, 2 + LIM.late_ticks + 1)
     assert f.status_code == fm.WARN_RX_LATE
     for i in range(f.warning_hold_ticks - 1):
-        _tick(f, i)
-        f.check_rx(_rx(), True, 2)
-        f.finish_tick()
+        _rx_tick(f, i, 2)
         assert f.status_code == fm.WARN_RX_LATE
-    _tick(f, 0)
-    f.check_rx(_rx(lost=1), True, 2)
-    f.finish_tick()
+    _rx_tick(f, 0, 2, lost=1)
     assert f.status_code == fm.WARN_RX_LOST
     for i in range(f.warning_hold_ticks - 1):
-        _tick(f, i)
-        f.check_rx(_rx(lost=1), True, 2)
-        f.finish_tick()
+        _rx_tick(f, i, 2, lost=1)
         assert f.status_code == fm.WARN_RX_LOST
 
 
