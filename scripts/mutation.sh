@@ -65,7 +65,10 @@ for m in "${MODULES[@]}"; do
         done
         echo "pytest_add_cli_args_test_selection ="
         for t in $TESTS; do echo "    $t"; done
-        echo "pytest_add_cli_args = -p no:cacheprovider -q -x"
+        # allocation tests (tracemalloc block counts) fail under mutmut's trampoline, which
+        # allocates on every call of a mutated function: deselected, they judge the original only
+        echo "pytest_add_cli_args ="
+        for a in -p no:cacheprovider -q -x -k "not allocation_free"; do echo "    $a"; done
     } > "$WORK/setup.cfg"
     echo "=== mutation.sh: $m against $TESTS (work dir $WORK)"
     start=$(date +%s)

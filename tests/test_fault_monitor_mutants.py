@@ -716,3 +716,23 @@ def test_ten_standing_ticks_are_not_moving_slowly():
         if i == 10:
             assert f._enc_frozen[0] == 10
     assert f.latched == 0
+
+
+def test_stalled_actuator_moving_again_too_slowly_is_slow_after_its_own_debounce():
+    """Every condition is debounced on its own: a stalled actuator (26 latched) whose encoder
+    moves again with a slow-sized position error is 'slow' only after debounce_ticks of slow
+    motion -- the ticks of the stall do not count for it (while stalled, slow is not judged)."""
+    obs, ctrl = _clutch()
+    f = _mon()
+    for i in range(12):
+        _tick(f, i)
+    mid = 0.5 * (LIM.stall_position_error_m + LIM.slow_position_error_m)
+    encs = [2000 + 5 * i for i in range(3)] + [2010] * (LIM.stall_ticks + DEB)
+    f, out = _stall_run(0, _approach(mid), encs, f=f, obs_ctrl=(obs, ctrl))
+    assert f.latched == fm.FAULT_ACT_STALL1 and f._active[fm.FAULT_ACT_STALL1]
+    assert not f._active[fm.FAULT_ACT_SLOW1]
+    f, out = _stall_run(0, _approach(2.0 * LIM.slow_position_error_m),
+                        [2015 + 5 * i for i in range(DEB - 1)], f=f, obs_ctrl=(obs, ctrl))
+    assert not f._active[fm.FAULT_ACT_SLOW1] and not f._active[fm.FAULT_ACT_STALL1]
+    f, out = _stall_run(0, _approach(2.0 * LIM.slow_position_error_m), [2100], f=f, obs_ctrl=(obs, ctrl))
+    assert f._active[fm.FAULT_ACT_SLOW1] and f.flags == fm._BIT[fm.FAULT_ACT_SLOW1]
