@@ -271,11 +271,6 @@ def test_clutch2_noisy_sensor_condition_clears_when_the_noise_stops():
     assert _tick(f, 1, reset=True) == 0
 
 
-@pytest.mark.xfail(strict=True, reason="bug: the first valid force reading is differenced "
-                   "against the reset value 0 N (fault_monitor.py _force_sensor, _f_prev = "
-                   "[0.0, 0.0]): a clutch already clamped when the sensors first become valid "
-                   "(firmware restart while driving) reads as a 1.5 kN force step, its |d2F| "
-                   "drives the noise EWMA above noise_dF_N and FAULT_FORCE_NOISY latches")
 def test_sensors_first_valid_with_a_clamped_clutch_is_not_noise():
     """Sensors becoming valid for the first time with clutch 1 clamped (1.5 kN, a steady live
     reading): no noisy-sensor fault -- the step from 'no reading' is not sensor noise."""
