@@ -759,8 +759,12 @@ class PhaseMachine:
         return self._synced and self._shaft_reports(inp, self._gear)
 
     def _g_recovery_permitted(self, inp: PhaseInputs) -> bool:
+        # edge-triggered like every other request: a RESET_FAULT still held from the last
+        # recovery must not clear a later FAULT_SAFE by itself (no re-engagement without a new
+        # driver action); _consumed_request falls back to NONE when the request changes
         return (inp.fault_code == 0 and bool(inp.inputs_valid) and bool(inp.clutch1_open)
-                and bool(inp.clutch2_open) and inp.driver_request == _R_RESET)
+                and bool(inp.clutch2_open) and inp.driver_request == _R_RESET
+                and self._consumed_request != _R_RESET)
 
     # ------------------------------------------------------------------ actions
     def _a_enter_fault_code(self, inp: PhaseInputs) -> None:
