@@ -220,6 +220,12 @@ class ClosedLoopCalibration:
     lockup_boost_delay_s: float = 0.08  # slip time since the kiss point before more clamp is tried
     lockup_boost_rate_per_s: float = 12.0   # growth of the clamp factor per second of open slip
     lockup_boost_max: float = 3.0       # factor bound (the force limit bounds it too)
+    # power-on down-shift slip-in (control.Control._cmd_slip_hold): the off-going clutch's clamp
+    # is ramped down until it breaks away, only then the PS raises its speed
+    downshift_breakaway_slip_rad_s: float = 0.5     # |w_ps - w_off| above this: the clutch slips
+    downshift_slipin_rate_Nm_per_s: float = 150.0   # clamp ramp, as capacity at the HOLD clamp's mu
+    downshift_slipin_floor: float = 0.3  # ramp floor: this x driver torque of capacity at mu_design_max
+    downshift_torque_rise_s: float = 0.1  # break-away torque -> driver torque in this time
 
 
 @dataclass(frozen=True)
@@ -467,7 +473,9 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.positive("mu_adapt_factor_min", maximum=1.0), s.positive("mu_adapt_factor_max", maximum=5.0),
         s.positive("mu_adapt_min_slip_rad_s"), s.positive("mu_adapt_min_torque_Nm"),
         s.nonnegative("lockup_boost_delay_s"), s.nonnegative("lockup_boost_rate_per_s"),
-        s.number("lockup_boost_max", minimum=1.0, maximum=10.0))
+        s.number("lockup_boost_max", minimum=1.0, maximum=10.0),
+        s.positive("downshift_breakaway_slip_rad_s"), s.positive("downshift_slipin_rate_Nm_per_s"),
+        s.positive("downshift_slipin_floor", maximum=1.0), s.positive("downshift_torque_rise_s"))
     s.finish(ignore=("enabled", "part_friction_dob", "guard_enabled", "mu_adapt_enabled"))
     if closed.mu_adapt_factor_max < 1.0:
         raise s.error("mu_adapt_factor_max", f"must be >= 1 (the calibration itself), got {closed.mu_adapt_factor_max}")

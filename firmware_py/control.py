@@ -138,6 +138,17 @@ class Control:
         self._boost_lock_slip = cl.guard_lock_slip_rad_s
         self.lockup_boost = 1.0
         self.lockup_loaded_since_s = -1.0   # LOCKUP phase time at the kiss point (-1: not yet)
+        # power-on down-shift slip-in (robust controller only; _cmd_slip_hold)
+        self._ds_break_slip = cl.downshift_breakaway_slip_rad_s
+        self._ds_slipin_rate = cl.downshift_slipin_rate_Nm_per_s
+        self._ds_slipin_floor = cl.downshift_slipin_floor
+        self._ds_rise_s = cl.downshift_torque_rise_s
+        self._mu_design_max = cal.friction_model.mu_design_max
+        self.ds_slipin = False          # this inertia phase uses the slip-in
+        self.ds_break_t = -1.0          # inertia-phase time of the off-going break-away (-1: still locked)
+        self.ds_T_break = 0.0           # off-going torque target at the break-away [Nm]
+        self.ds_cap = 0.0               # slip-in capacity command (at the HOLD clamp's mu) [Nm]
+        self.ds_floor_ratio = 1.0       # h(mu_hold) / h(mu_design_max), set at the phase entry
 
     # ------------------------------------------------------------------ references
     def references(self, st: TickState) -> None:
@@ -162,6 +173,10 @@ class Control:
             pin = st.pin
             w_on = pin.w_c2 if pout.oncoming == 2 else pin.w_c1
             self.slip_plan.start(pin.w_ps - w_on, self.s.inertia_phase_duration_s, 0.0)
+            self.ds_slipin = st.closed_loop
+            self.ds_break_t = -1.0
+            ctrl = self.a1 if pout.offgoing == 1 else self.a2
+            self.ds_floor_ratio = self._capacity_ratio(ctrl)
         elif phase == _PH_IP and st.inertia_control:
             pin = st.pin
             s = self.s
@@ -212,8 +227,27 @@ class Control:
         if pout.shift_direction < 0:
             w_on = pin.w_c2 if pout.oncoming == 2 else pin.w_c1
             slip = pin.w_ps - w_on
-            st.ref_slip = self._slip_sample(pt)
-            rate = self._slip_rate(pt)
+            tp = pt
+            if self.ds_slipin:
+                # slip-in: while the off-going clutch is still locked a PS speed raise only loads it
+                # (its torque follows the PS, not its clamp) and the clutch lets go late and at once
+                # with that extra torque: the jerk peak. The PS keeps the driver torque until the
+                # clamp ramp (_cmd_slip_hold) has broken it away; the slip plan starts there.
+                t0 = self.ds_break_t
+                if t0 < 0.0:
+                    w_off = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
+                    if pin.w_ps - w_off > self._ds_break_slip:
+                        t0 = self.ds_break_t = pt
+                        t_est = st.T1_est if pout.offgoing == 1 else st.T2_est
+                        self.ds_T_break = t_est if t_est > self.ds_cap else self.ds_cap
+                        self.slip_plan.start(slip, self.s.inertia_phase_duration_s, 0.0)
+                    else:
+                        st.ref_slip = slip
+                        st.T_ps_downshift = pin.driver_torque_Nm
+                        return
+                tp = pt - t0
+            st.ref_slip = self._slip_sample(tp)
+            rate = self._slip_rate(tp)
             st.T_ps_downshift = pin.driver_torque_Nm + self._J_ps * (rate + self.w_b_downshift * (st.ref_slip - slip))
             return
         if not st.inertia_control:
@@ -421,7 +455,43 @@ class Control:
 
     def _cmd_slip_hold(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool,
                        pt: float) -> None:
-        ctrl.set_torque(st.pin.driver_torque_Nm)
+        """Off-going clutch of a power-on down-shift's inertia phase: slipping at the driver torque.
+        With the robust controller it first slips in: while locked its torque is what the drive
+        line puts through it, not a torque command, so the clamp is ramped down from the HOLD value
+        the way a locked clutch's capacity is set (``command_locked_ramp``: by force on the ball
+        ramp) until the clutch breaks away (``shift_control``), then the torque target goes from
+        its break-away value to the driver torque in ``downshift_torque_rise_s``."""
+        demand = st.pin.driver_torque_Nm
+        if not self.ds_slipin:
+            ctrl.set_torque(demand)
+            return
+        t0 = self.ds_break_t
+        if t0 < 0.0:
+            c = self._hold_margin * (demand if demand > self._hold_min else self._hold_min) - self._ds_slipin_rate * pt
+            # floor: floor x demand of capacity at mu_design_max, below the demand at every mu of
+            # the design range, so that the ramp always breaks the clutch away. A floor at the
+            # clamp's own mu (mu_hold) kept a self-energising clutch at mu 0.49 locked (its clamp
+            # has h(0.49) / h(0.3) = 5.7 times the capacity): inertia-phase time-out (code 2)
+            lo = self._ds_slipin_floor * demand * self.ds_floor_ratio
+            c = c if c > lo else lo
+            self.ds_cap = c
+            ctrl.maps.command_locked_ramp(ctrl, c, 1.0)
+            return
+        r = (pt - t0) / self._ds_rise_s
+        tb = self.ds_T_break
+        ctrl.set_torque(tb + (demand - tb) * (r if r < 1.0 else 1.0))
+
+    def _capacity_ratio(self, ctrl: ClutchActuatorController) -> float:
+        """h(mu_c) / h(mu_design_max), h(mu) = mu G(mu) (eq 9; G = 1 on the conventional pack, eq 10):
+        slip capacity per unit clamp force at the mu the clamp command assumes (mu_c: the HOLD
+        clamp's mu_hold on the ball ramp, the adapted eq-34 mu on the conventional pack) against
+        the design range's highest mu. Outside the tick (phase entry)."""
+        pack = ctrl.maps
+        mu_c = pack.mu_hold if pack.has_mu_free else ctrl.model_mu() * ctrl.mu_factor
+        mu_x = self._mu_design_max
+        q = pack.q_touch
+        r = mu_c * pack.gain_G(mu_c, q) / (mu_x * pack.gain_G(mu_x, q))
+        return r if r < 1.0 else 1.0
 
     def _cmd_experiment(self, st: TickState, ctrl: ClutchActuatorController, is_oncoming: bool,
                         pt: float) -> None:
