@@ -149,6 +149,9 @@ class Control:
         self.ds_T_break = 0.0           # off-going torque target at the break-away [Nm]
         self.ds_cap = 0.0               # slip-in capacity command (at the HOLD clamp's mu) [Nm]
         self.ds_floor_ratio = 1.0       # h(mu_hold) / h(mu_design_max), set at the phase entry
+        self.ds_slip_prev = 0.0         # on-coming slip of the last tick [rad/s] (slip-in)
+        self.ds_slip_rate = 0.0         # its filtered rate [rad/s^2]: the slip plan's entry slope
+        self._ds_rate_k = min(1.0, 2.0 * 3.141592653589793 * 20.0 * tick_s)   # 20 Hz, as the torque balance's a_ps
 
     # ------------------------------------------------------------------ references
     def references(self, st: TickState) -> None:
@@ -177,6 +180,8 @@ class Control:
             self.ds_break_t = -1.0
             ctrl = self.a1 if pout.offgoing == 1 else self.a2
             self.ds_floor_ratio = self._capacity_ratio(ctrl)
+            self.ds_slip_prev = pin.w_ps - w_on
+            self.ds_slip_rate = 0.0
         elif phase == _PH_IP and st.inertia_control:
             pin = st.pin
             s = self.s
@@ -235,12 +240,17 @@ class Control:
                 # clamp ramp (_cmd_slip_hold) has broken it away; the slip plan starts there.
                 t0 = self.ds_break_t
                 if t0 < 0.0:
+                    self.ds_slip_rate += ((slip - self.ds_slip_prev) / self.dt - self.ds_slip_rate) * self._ds_rate_k
+                    self.ds_slip_prev = slip
                     w_off = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
                     if pin.w_ps - w_off > self._ds_break_slip:
                         t0 = self.ds_break_t = pt
                         t_est = st.T1_est if pout.offgoing == 1 else st.T2_est
                         self.ds_T_break = t_est if t_est > self.ds_cap else self.ds_cap
-                        self.slip_plan.start(slip, self.s.inertia_phase_duration_s, 0.0)
+                        # from the slip and its rate at the break-away: a plan that starts flat
+                        # while the freed PS already accelerates makes the loop pull the PS torque
+                        # down, the off-going clutch locks again and the loop then loads it
+                        self.slip_plan.start(slip, self.s.inertia_phase_duration_s, self.ds_slip_rate)
                     else:
                         st.ref_slip = slip
                         st.T_ps_downshift = pin.driver_torque_Nm
