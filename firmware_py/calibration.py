@@ -226,6 +226,7 @@ class ClosedLoopCalibration:
     downshift_slipin_rate_Nm_per_s: float = 150.0   # clamp ramp, as capacity at the HOLD clamp's mu
     downshift_slipin_floor: float = 0.3  # ramp floor: this x driver torque of capacity at mu_design_max
     downshift_torque_rise_s: float = 0.1  # break-away torque -> driver torque in this time
+    downshift_ps_filter_s: float = 0.08   # low-pass of the inertia phase's PS torque: the torque phase's start
 
 
 @dataclass(frozen=True)
@@ -475,7 +476,8 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.nonnegative("lockup_boost_delay_s"), s.nonnegative("lockup_boost_rate_per_s"),
         s.number("lockup_boost_max", minimum=1.0, maximum=10.0),
         s.positive("downshift_breakaway_slip_rad_s"), s.positive("downshift_slipin_rate_Nm_per_s"),
-        s.positive("downshift_slipin_floor", maximum=1.0), s.positive("downshift_torque_rise_s"))
+        s.positive("downshift_slipin_floor", maximum=1.0), s.positive("downshift_torque_rise_s"),
+        s.positive("downshift_ps_filter_s"))
     s.finish(ignore=("enabled", "part_friction_dob", "guard_enabled", "mu_adapt_enabled"))
     if closed.mu_adapt_factor_max < 1.0:
         raise s.error("mu_adapt_factor_max", f"must be >= 1 (the calibration itself), got {closed.mu_adapt_factor_max}")

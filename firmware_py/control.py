@@ -152,6 +152,10 @@ class Control:
         self.ds_slip_prev = 0.0         # on-coming slip of the last tick [rad/s] (slip-in)
         self.ds_slip_rate = 0.0         # its filtered rate [rad/s^2]: the slip plan's entry slope
         self._ds_rate_k = min(1.0, 2.0 * 3.141592653589793 * 20.0 * tick_s)   # 20 Hz, as the torque balance's a_ps
+        self.ds_T_cmd = 0.0             # last slip-hold torque target [Nm]: the torque phase's T_off0
+        self.ds_T_ps_lp = 0.0           # low-passed inertia-phase PS command [Nm] ...
+        self.ds_T_ps0 = 0.0             # ... latched at the torque-phase entry: the PS ramp's start
+        self._ds_ps_lp_k = min(1.0, tick_s / cl.downshift_ps_filter_s)
 
     # ------------------------------------------------------------------ references
     def references(self, st: TickState) -> None:
@@ -168,6 +172,14 @@ class Control:
             off = st.T1_est if pout.offgoing == 1 else st.T2_est
             demand = st.pin.driver_torque_Nm
             st.T_off0 = off if off > demand else demand
+            if pout.shift_direction < 0 and self.ds_slipin:
+                # power-on down-shift after a slip-in: the off-going clutch slips, so its ramp-down
+                # continues the command in effect (the estimate is in other terms on the
+                # conventional pack: its eq-34 belief, which that command would turn into twice
+                # the real torque at MuModelError -0.4), and the PS torque starts from what it
+                # did in the inertia phase, the off-going clutch's real torque (_ps_driver)
+                st.T_off0 = self.ds_T_cmd
+                self.ds_T_ps0 = self.ds_T_ps_lp
             # the HOLD value of the last ENGAGED tick (same formula, same demand)
             st.T_hold_off = self._hold_margin * (demand if demand > self._hold_min else self._hold_min)
         elif phase == _PH_IP and pout.shift_direction < 0:
@@ -182,6 +194,7 @@ class Control:
             self.ds_floor_ratio = self._capacity_ratio(ctrl)
             self.ds_slip_prev = pin.w_ps - w_on
             self.ds_slip_rate = 0.0
+            self.ds_T_ps_lp = pin.driver_torque_Nm
         elif phase == _PH_IP and st.inertia_control:
             pin = st.pin
             s = self.s
@@ -254,11 +267,14 @@ class Control:
                     else:
                         st.ref_slip = slip
                         st.T_ps_downshift = pin.driver_torque_Nm
+                        self.ds_T_ps_lp = pin.driver_torque_Nm
                         return
                 tp = pt - t0
             st.ref_slip = self._slip_sample(tp)
             rate = self._slip_rate(tp)
-            st.T_ps_downshift = pin.driver_torque_Nm + self._J_ps * (rate + self.w_b_downshift * (st.ref_slip - slip))
+            t_ps = pin.driver_torque_Nm + self._J_ps * (rate + self.w_b_downshift * (st.ref_slip - slip))
+            st.T_ps_downshift = t_ps
+            self.ds_T_ps_lp += (t_ps - self.ds_T_ps_lp) * self._ds_ps_lp_k
             return
         if not st.inertia_control:
             return
@@ -489,7 +505,9 @@ class Control:
             return
         r = (pt - t0) / self._ds_rise_s
         tb = self.ds_T_break
-        ctrl.set_torque(tb + (demand - tb) * (r if r < 1.0 else 1.0))
+        t = tb + (demand - tb) * (r if r < 1.0 else 1.0)
+        self.ds_T_cmd = t
+        ctrl.set_torque(t)
 
     def _capacity_ratio(self, ctrl: ClutchActuatorController) -> float:
         """h(mu_c) / h(mu_design_max), h(mu) = mu G(mu) (eq 9; G = 1 on the conventional pack, eq 10):
@@ -518,6 +536,18 @@ class Control:
 
     def _ps_driver(self, st: TickState) -> None:
         st.ps_mode = PS_MODE_TORQUE
+        pout = st.pout
+        if self.ds_slipin and pout.phase == _PH_TP and pout.shift_direction < 0:
+            # torque phase of a power-on down-shift: the PS goes from the torque it ended the
+            # inertia phase with (the slipping off-going clutch's, low-passed) to the driver torque
+            # along the same ramp as the two clutches, so that the synchronised on-coming clutch
+            # carries PS - off-going = r x driver torque, its own capacity ramp. A step to the
+            # driver torque left it the difference (-19 Nm at MuModelError -0.4, mu 0.49): it
+            # slipped, the PS fell off synchronism and the clutch caught it again with a tie-up
+            r = pout.phase_time_s / self._tp_ramp_s
+            t0 = self.ds_T_ps0
+            st.T_ps_cmd = t0 + (st.pin.driver_torque_Nm - t0) * (r if r < 1.0 else 1.0)
+            return
         st.T_ps_cmd = st.pin.driver_torque_Nm
 
     def _ps_hinf(self, st: TickState) -> None:
