@@ -464,7 +464,14 @@ class Control:
         # off-going target still reaches zero (a full share kept a worn clutch's off-going torque
         # from reaching zero: torque-phase time-out, test_touch_point_adaptation)
         left = 1.0 - (r if r < 1.0 else 1.0)
-        t = (st.T_off0 + st.guard_on_Nm) * left
+        if self.ds_slipin and st.pout.shift_direction < 0:
+            # power-on down-shift after a slip-in: the PS speed loop holds the synchronism through
+            # the torque phase (_ps_driver) and corrects a flare itself; the flare correction on
+            # the slipping off-going clutch as well made the two fight (its real torque swung
+            # 15..56 Nm at 12 Hz, MuModelError -0.4, mu 0.35). The on-coming side keeps it.
+            t = st.T_off0 * left
+        else:
+            t = (st.T_off0 + st.guard_on_Nm) * left
         sub = st.guard_off_Nm
         if sub > 0.0:
             t = t - sub if t > sub else 0.0
@@ -544,9 +551,17 @@ class Control:
             # carries PS - off-going = r x driver torque, its own capacity ramp. A step to the
             # driver torque left it the difference (-19 Nm at MuModelError -0.4, mu 0.49): it
             # slipped, the PS fell off synchronism and the clutch caught it again with a tie-up
+            # The inertia phase's speed loop stays on, with the slip reference at zero: until the
+            # on-coming clutch has travelled from open to its kiss point (~0.1 s on the
+            # conventional pack) nothing else holds the PS at synchronism against the error of
+            # that start value (flare of +6 rad/s at MuModelError -0.4, the slip guard then
+            # fought it with the off-going clutch); once the clutch holds, the slip is zero
+            pin = st.pin
             r = pout.phase_time_s / self._tp_ramp_s
             t0 = self.ds_T_ps0
-            st.T_ps_cmd = t0 + (st.pin.driver_torque_Nm - t0) * (r if r < 1.0 else 1.0)
+            slip = pin.w_ps - (pin.w_c1 if pout.oncoming == 1 else pin.w_c2)
+            st.T_ps_cmd = (t0 + (pin.driver_torque_Nm - t0) * (r if r < 1.0 else 1.0)
+                           - self._J_ps * self.w_b_downshift * slip)
             return
         st.T_ps_cmd = st.pin.driver_torque_Nm
 
