@@ -147,6 +147,10 @@ class Control:
         self.ds_slipin = False          # this inertia phase uses the slip-in
         self.ds_break_t = -1.0          # inertia-phase time of the off-going break-away (-1: still locked)
         self.ds_T_break = 0.0           # off-going torque target at the break-away [Nm]
+        self.ds_T_end = 0.0             # ... and at the end of its rise [Nm]
+        self.ds_ramp_t0 = 0.0           # phase time the present clamp ramp started [s]
+        self.ds_ramp_c0 = 0.0           # its start value [Nm]
+        self.ds_relocks = 0             # times the off-going clutch locked again after a break-away
         self.ds_cap = 0.0               # slip-in capacity command (at the HOLD clamp's mu) [Nm]
         self.ds_floor_ratio = 1.0       # h(mu_hold) / h(mu_design_max), set at the phase entry
         self.ds_slip_prev = 0.0         # on-coming slip of the last tick [rad/s] (slip-in)
@@ -190,6 +194,10 @@ class Control:
             self.slip_plan.start(pin.w_ps - w_on, self.s.inertia_phase_duration_s, 0.0)
             self.ds_slipin = st.closed_loop
             self.ds_break_t = -1.0
+            self.ds_relocks = 0
+            self.ds_ramp_t0 = 0.0
+            d = pin.driver_torque_Nm
+            self.ds_ramp_c0 = self._hold_margin * (d if d > self._hold_min else self._hold_min)
             ctrl = self.a1 if pout.offgoing == 1 else self.a2
             self.ds_floor_ratio = self._capacity_ratio(ctrl)
             self.ds_slip_prev = pin.w_ps - w_on
@@ -260,6 +268,9 @@ class Control:
                         t0 = self.ds_break_t = pt
                         t_est = st.T1_est if pout.offgoing == 1 else st.T2_est
                         self.ds_T_break = t_est if t_est > self.ds_cap else self.ds_cap
+                        # after a relock the driver torque (as the clutch's model has it) was
+                        # more than the PS delivers: hold the capacity that let go this time
+                        self.ds_T_end = pin.driver_torque_Nm if self.ds_relocks == 0 else self.ds_cap
                         # from the slip and its rate at the break-away: a plan that starts flat
                         # while the freed PS already accelerates makes the loop pull the PS torque
                         # down, the off-going clutch locks again and the loop then loads it
@@ -270,6 +281,21 @@ class Control:
                         self.ds_T_ps_lp = pin.driver_torque_Nm
                         return
                 tp = pt - t0
+                w_off = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
+                if tp > self._ds_rise_s * 0.2 and pin.w_ps - w_off < 0.5 * self._ds_break_slip:
+                    # locked again (a mu-based model's driver torque is more than the PS gives
+                    # when its mu is off: 35 Nm real at MuModelError -0.4, 80 degC): back to the
+                    # slip-in from the command in effect, PS at the driver torque, instead of the
+                    # speed raise loading the locked clutch (58 Nm, jerk 24 m/s^3)
+                    self.ds_break_t = -1.0
+                    self.ds_relocks += 1
+                    self.ds_ramp_t0 = pt
+                    self.ds_ramp_c0 = self.ds_T_cmd
+                    self.ds_slip_prev = slip
+                    st.ref_slip = slip
+                    st.T_ps_downshift = pin.driver_torque_Nm
+                    self.ds_T_ps_lp = pin.driver_torque_Nm
+                    return
             st.ref_slip = self._slip_sample(tp)
             rate = self._slip_rate(tp)
             t_ps = pin.driver_torque_Nm + self._J_ps * (rate + self.w_b_downshift * (st.ref_slip - slip))
@@ -500,7 +526,7 @@ class Control:
             return
         t0 = self.ds_break_t
         if t0 < 0.0:
-            c = self._hold_margin * (demand if demand > self._hold_min else self._hold_min) - self._ds_slipin_rate * pt
+            c = self.ds_ramp_c0 - self._ds_slipin_rate * (pt - self.ds_ramp_t0)
             # floor: floor x demand of capacity at mu_design_max, below the demand at every mu of
             # the design range, so that the ramp always breaks the clutch away. A floor at the
             # clamp's own mu (mu_hold) kept a self-energising clutch at mu 0.49 locked (its clamp
@@ -512,7 +538,7 @@ class Control:
             return
         r = (pt - t0) / self._ds_rise_s
         tb = self.ds_T_break
-        t = tb + (demand - tb) * (r if r < 1.0 else 1.0)
+        t = tb + (self.ds_T_end - tb) * (r if r < 1.0 else 1.0)
         self.ds_T_cmd = t
         ctrl.set_torque(t)
 
