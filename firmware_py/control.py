@@ -268,9 +268,13 @@ class Control:
                         t0 = self.ds_break_t = pt
                         t_est = st.T1_est if pout.offgoing == 1 else st.T2_est
                         self.ds_T_break = t_est if t_est > self.ds_cap else self.ds_cap
-                        # after a relock the driver torque (as the clutch's model has it) was
-                        # more than the PS delivers: hold the capacity that let go this time
-                        self.ds_T_end = pin.driver_torque_Nm if self.ds_relocks == 0 else self.ds_cap
+                        # after a relock on a mu-based model the driver torque (as that model has
+                        # it) was more than the PS delivers: hold the capacity command that let go
+                        # this time. Not on the ball ramp: its torque loop closes on eq 15 in real
+                        # torque, and `ds_cap` is a clamp at mu_hold (a 1 Nm target opened it)
+                        ctrl = self.a1 if pout.offgoing == 1 else self.a2
+                        relocked = self.ds_relocks > 0 and not ctrl.maps.has_mu_free
+                        self.ds_T_end = self.ds_cap if relocked else pin.driver_torque_Nm
                         # from the slip and its rate at the break-away: a plan that starts flat
                         # while the freed PS already accelerates makes the loop pull the PS torque
                         # down, the off-going clutch locks again and the loop then loads it
