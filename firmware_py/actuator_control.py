@@ -137,6 +137,7 @@ class ClutchActuatorController:
         self._entering = True
         self._initialised = False
         self._x_prev = 0.0
+        self._x_touch_prev = self.x_touch   # kiss point at the last tick (a jump in: step)
         self.x_r = 0.0
         self.velocity = 0.0
         self.force_used_N = 0.0
@@ -326,6 +327,25 @@ class ClutchActuatorController:
         v = self.velocity + (v_raw - self.velocity) * dt_s / (self.v_tau + dt_s)
         self.velocity = v
         self.x_r = x
+        # The touch-point adaptation moves the map at once when the approach meets the disk
+        # before the map's kiss point (touch point earlier than the map, TouchPointAdaptation,
+        # written between ticks): the kiss point then lies *behind* the actuator (or a position
+        # reference, which the ~0.1 mm following error may keep short of it) still running in at
+        # up to approach_speed. Braking the profile at approach_decel would need
+        # v^2 / (2 a) (~1.7 mm of release travel from 0.1 m/s) and push the actuator that far
+        # into the cushion: a torque step that stalls the engine (BR-DCT) or locks up with a
+        # shock (conventional). So the reference stops where the actuator is and the position
+        # loop's damping brakes it with the full current; the approach, the standby target and
+        # the eq-34 path all continue from rest. Only on the tick of such a jump: a normal
+        # approach, whose map does not move, keeps the profile's own braking.
+        x_touch = self.x_touch
+        if (x_touch < self._x_touch_prev and self.position_v_ref > 0.0
+                and (x_touch < self.position_ref or x_touch < x)
+                and self.mode != _OPEN and self.mode != _POSITION):
+            self.position_ref = x
+            self.position_v_ref = 0.0
+            self.position_int = 0.0
+        self._x_touch_prev = x_touch
         obs = self.observer
         if self._owns_observer:
             f_used = force_N
