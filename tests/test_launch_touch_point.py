@@ -54,8 +54,15 @@ def _launch_with_touch_shift(dxp_m: float, variant: str = "brdct"):
     return summary, fig, tpa, q_true
 
 
-@pytest.mark.parametrize("variant,dxp_m", [("brdct", 0.5e-3), ("brdct", -0.4e-3),
-                                           ("conventional", 0.5e-3), ("conventional", -0.4e-3)])
+# -0.5 / -0.6 mm: the fast approach (up to 0.15 m/s of release travel) meets the disk ~1.4-1.7 mm
+# of release travel before the map's kiss point, still at ~0.1-0.15 m/s; the adaptation moves the
+# map there at once, and the actuator must stop within the cushion's first tenths of a millimetre
+# (a profile braking at approach_decel went ~1.4-1.9 mm further: ~100 Nm step, engine stall on
+# the BR-DCT, a 40 m/s^3 lock-up on the conventional pack)
+@pytest.mark.parametrize("variant,dxp_m", [("brdct", 0.5e-3), ("brdct", -0.4e-3), ("brdct", -0.5e-3),
+                                           ("brdct", -0.6e-3), ("conventional", 0.5e-3),
+                                           ("conventional", -0.4e-3), ("conventional", -0.5e-3),
+                                           ("conventional", -0.6e-3)])
 def test_launch_learns_a_shifted_touch_point_and_locks_up(variant, dxp_m):
     summary, fig, tpa, theta_true = _launch_with_touch_shift(dxp_m, variant)
     e = tpa.est[0]
@@ -72,6 +79,10 @@ def test_launch_learns_a_shifted_touch_point_and_locks_up(variant, dxp_m):
     assert abs(e.maps.q_touch - theta_true) * c < 50e-6
     assert tpa.log and tpa.log[-1][1] == 1
     assert fig["lockup_jerk_mps3"] <= LOCKUP_JERK_LIMIT_MPS3
+    # the engagement does not pull the engine down: no contact torque step beyond what the idle
+    # governor and the driver's torque carry (the nominal launch dips ~4 % below idle)
+    idle_rpm = load_variant(variant).engine_like.idle_speed * 30.0 / math.pi
+    assert fig["min_ps_speed_rpm"] > 0.9 * idle_rpm
 
 
 def test_nominal_launch_leaves_the_touch_point_alone():
