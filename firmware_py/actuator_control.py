@@ -336,10 +336,12 @@ class ClutchActuatorController:
         # into the cushion: a torque step that stalls the engine (BR-DCT) or locks up with a
         # shock (conventional). So the reference stops where the actuator is and the position
         # loop's damping brakes it with the full current; the approach, the standby target and
-        # the eq-34 path all continue from rest. Only on the tick of such a jump: a normal
-        # approach, whose map does not move, keeps the profile's own braking.
+        # the eq-34 path all continue from rest. Only on the tick of such a jump, by more than
+        # the kiss band: a normal approach, whose map does not move, keeps the profile's own
+        # braking, and so does a loaded clutch whose map the LAUNCH balance or the eq-10
+        # tracking moves continuously (rate-limited, far less than the band per tick).
         x_touch = self.x_touch
-        if (x_touch < self._x_touch_prev and self.position_v_ref > 0.0
+        if (x_touch < self._x_touch_prev - g.kiss_band_m and self.position_v_ref > 0.0
                 and (x_touch < self.position_ref or x_touch < x)
                 and self.mode != _OPEN and self.mode != _POSITION):
             self.position_ref = x
