@@ -29,7 +29,11 @@ Modes (``ActuatorMode``):
 
 Kiss point: while the release travel is more than ``kiss_band`` before the touch point, FORCE,
 HOLD_CLOSED and mu-free TORQUE approach it on a position profile (``approach_speed`` and a
-sqrt(2 a d) + creep braking curve), then hand over to the force/torque loop.
+sqrt(2 a d) + creep braking curve), then hand over to the force/torque loop. When the touch-point
+adaptation moves the kiss point in by more than ``kiss_band`` behind an actuator or reference
+still running in (the disk met before the map's kiss point), the reference stops where the
+actuator is, so the loop brakes with the full current instead of the profile's ``approach_decel``
+(``step``; issue 11 sec 3, tests/test_actuator_kiss_jump.py).
 
 All currents are clamped to the calibration current limit; integrators use conditional
 integration (no update while the output saturates in the error's direction) and clamps.

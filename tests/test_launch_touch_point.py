@@ -7,7 +7,8 @@ N(theta)) reports the target torque while the clutch carries almost none and the
 runs away; the PS-shaft torque balance T_ps - J_ps dw/dt shows it, and the adaptation moves the
 map until eq 15 and the balance agree. With the real touch point *earlier*, the approach crosses
 the real kiss point first and the force leaves the return-spring curve there (the approach
-estimate), applied at once in LAUNCH. On the conventional pack (no eq 15) the force sensor reads
+estimate), applied at once in LAUNCH; the fast approach (~0.1-0.15 m/s of release travel there
+for -0.5 / -0.6 mm) must then stop at full current, within the cushion's first tenths of a mm. On the conventional pack (no eq 15) the force sensor reads
 N + F_s directly (eq 10), which gives the same estimate without the balance. Either way the launch must lock up without FAULT_SAFE and
 the map must end near the bench's touch point, while the nominal pack's map is left alone.
 """
