@@ -331,7 +331,8 @@ def _band_edge(cal, m, q):
 def test_force_band_edge_is_the_calibrated_mu_bound_plus_tolerance(variant):
     """At an engaged encoder position a reading 0.2 % below the band edge (eq 8/12 at -mu_bound,
     eq 10 conventional, plus ``encoder_force_tol_rel`` |F| + ``encoder_force_tol_N``) passes with
-    that margin as the (negative) excess; 0.2 % above it is implausible. A tension reading (the
+    that margin as the (negative) excess; 0.2 % above it is implausible, and so is a reading only
+    10 ppm above it (the excess is then a fraction of a newton). A tension reading (the
     sensor pulled) is far inside, its tolerance taken on |F|."""
     cal, obs, ctrl, pl = _parts(variant)
     fd = cal.fault_detection
@@ -340,7 +341,7 @@ def test_force_band_edge_is_the_calibrated_mu_bound_plus_tolerance(variant):
     q = m.q_from_travel(enc * m.travel_per_count)
     edge = _band_edge(cal, m, q)
     f_hi = m.actuator_force_model(q, -fd.encoder_force_mu_bound)
-    for scale, bad in ((0.998, False), (1.002, True)):
+    for scale, bad in ((0.998, False), (1.002, True), (1.0 - 1e-5, False), (1.0 + 1e-5, True)):
         obs.update(enc, scale * edge)
         pl.update(0, obs, ctrl, True, False)
         fa = scale * edge * m.force_lever
@@ -359,14 +360,14 @@ def test_force_band_edge_is_the_calibrated_mu_bound_plus_tolerance(variant):
 def test_force_band_of_the_as_built_pack_when_the_adapted_touch_point_is_later(variant):
     """The adaptation moved the touch point 2 % later (wear): the band still takes the as-built
     touch point, whose cushion force is the model's at the earlier touch point (the normal-force
-    shift through dF_a/dN; 1 on the conventional pack): the as-built band edge holds to 0.2 %."""
+    shift through dF_a/dN; 1 on the conventional pack): the as-built band edge holds to 10 ppm."""
     cal, obs, ctrl, pl = _parts(variant)
     m = obs.maps
     enc, _ = _engaged(obs)
     q = m.q_from_travel(enc * m.travel_per_count)
     edge = _band_edge(cal, m, q)              # the maps still carry the as-built touch point
     m.q_touch = 1.02 * m.q_touch
-    for scale, bad in ((0.998, False), (1.002, True)):
+    for scale, bad in ((1.0 - 1e-5, False), (1.0 + 1e-5, True)):
         obs.update(enc, scale * edge)
         pl.update(0, obs, ctrl, True, False)
         assert pl.encoder_bad[0] is bad, (scale, pl.excess_N[0])
@@ -432,7 +433,9 @@ def _start_speed(cal, f, net, d_counts):
     (8, -400.0, None), (-8, 400.0, None),      # braking from a proven speed, each direction
     (8, 400.0, None), (-8, -400.0, None),      # driven on (the model screw accelerates)
     (0, 400.0, None), (0, -400.0, None),       # from rest (a lost frame), each direction
-    (1, -400.0, None), (-1, 400.0, None),      # one count proves no speed
+    (1, -400.0, None), (-1, 400.0, None),      # one count proves no speed, braked ...
+    (1, 400.0, None), (-1, -400.0, None),      # ... or driven on
+    (8, -400.0, -200.0), (0, 400.0, 0.5),      # the margin takes |F| (a pulled sensor, ~0 N)
     (2, -4000.0, 3000.0),                      # braking beyond the proven speed: starts at rest
 ])
 def test_seize_model_screw_path_is_the_lower_bound_screws(variant, d, net, reading):
@@ -485,7 +488,7 @@ def test_seize_model_screw_path_is_the_lower_bound_screws(variant, d, net, readi
         assert pl.s_exp[0] == pytest.approx(s_t, rel=1e-9, abs=1e-15), t
         assert pl.s_max[0] - pl.s_min[0] == pytest.approx(hi - lo, rel=1e-9, abs=1e-15), t
         assert pl.seized[0] is (hi - lo > s_lim), t
-    if d in (1, -1) or reading is not None:
+    if d in (1, -1) or d == 2:
         assert v0 == 0.0                        # (the cases meant to start at rest do)
     elif d:
         assert v0 * d > 0.0
@@ -510,12 +513,14 @@ def test_static_friction_band_of_the_seize_check_is_the_calibrated_one(variant, 
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_encoder_jitter_within_the_frozen_counts_keeps_the_window(variant):
     """An encoder dithering by ``seize_frozen_counts`` around its window start is still frozen: the
-    400 N unbalance seizes it; one count more each tick is motion: the window restarts, never
+    400 N unbalance seizes it (either side); one count more each tick is motion: the window restarts, never
     seized."""
     cal, obs, ctrl, pl = _parts(variant)
     n = cal.fault_detection.seize_frozen_counts
     enc, f = _engaged(obs)
     assert _hold(pl, obs, ctrl, 0, lambda t: enc + n * (t % 2), f, 400.0, 80) > 0
+    _, obs, ctrl, pl = _parts(variant)
+    assert _hold(pl, obs, ctrl, 0, lambda t: enc - n * (t % 2), f, 400.0, 80) > 0
     _, obs, ctrl, pl = _parts(variant)
     assert _hold(pl, obs, ctrl, 0, lambda t: enc + (n + 1) * (t % 2), f, 400.0, 200) == -1
 
@@ -591,3 +596,31 @@ def test_a_repeated_frame_keeps_the_window_a_lost_or_backward_frame_restarts_it(
     obs.update(enc, f)
     pl.update(0, obs, ctrl, True, True, f)          # same frame 211, current now unknown
     assert pl.v_exp[0] == 0.0 and pl.s_exp[0] == 0.0 and pl.enc_ref[0] == enc
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_a_screw_moving_off_the_stop_zone_that_freezes_there_is_seized(variant):
+    """Inside the end-stop zone only a retracting force is the stop's: a screw that stepped forward
+    8 counts in a tick (20 mm/s) to count 30 and then stands still with a forward unbalance of
+    only 0.5 N should have braked through more than ``seize_travel_counts``: seized."""
+    cal, obs, ctrl, pl = _parts(variant)
+    m = obs.maps
+    f = m.actuator_force_model(0.0, 0.0) / m.force_lever
+    first = _hold(pl, obs, ctrl, 0, lambda t: ENDSTOP_COUNTS - 8 if t < 41 else ENDSTOP_COUNTS, f, 0.5, 200,
+                  settle=40)
+    assert first > 41
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_still_encoder_ticks_fill_the_window(variant):
+    """A slow screw shows ticks without a count between its counts: those ticks are judged in the
+    window too (their residual counts; per tick they are left to the seize check), so n still
+    ticks fill it and a model running away from a still encoder is a mean beyond the limit."""
+    cal, obs, ctrl, pl = _parts(variant)
+    n = cal.fault_detection.encoder_speed_mean_ticks
+    for _ in range(n):
+        pl.v_model[0] = 0.05
+        pl.net_force_N[0] = 0.0
+        pl._encoder_speed(0, 0.0, True, False)
+    assert pl._r_count[0] == n
+    assert pl.v_residual_mean[0] < -cal.fault_detection.encoder_speed_mean_m_per_s
