@@ -437,6 +437,7 @@ def _start_speed(cal, f, net, d_counts):
     (1, 400.0, None), (-1, -400.0, None),      # ... or driven on
     (8, -400.0, -200.0), (0, 400.0, 0.5),      # the margin takes |F| (a pulled sensor, ~0 N)
     (2, -4000.0, 3000.0),                      # braking beyond the proven speed: starts at rest
+    (-2, 3000.0, -1500.0),                     # (backwards: a pulled sensor lets the current brake so hard)
 ])
 def test_seize_model_screw_path_is_the_lower_bound_screws(variant, d, net, reading):
     """After an encoder step of d counts in one tick (out of a window 3 or more counts back) the
@@ -488,7 +489,7 @@ def test_seize_model_screw_path_is_the_lower_bound_screws(variant, d, net, readi
         assert pl.s_exp[0] == pytest.approx(s_t, rel=1e-9, abs=1e-15), t
         assert pl.s_max[0] - pl.s_min[0] == pytest.approx(hi - lo, rel=1e-9, abs=1e-15), t
         assert pl.seized[0] is (hi - lo > s_lim), t
-    if d in (1, -1) or d == 2:
+    if d in (1, -1, 2, -2):
         assert v0 == 0.0                        # (the cases meant to start at rest do)
     elif d:
         assert v0 * d > 0.0
@@ -624,3 +625,27 @@ def test_still_encoder_ticks_fill_the_window(variant):
         pl._encoder_speed(0, 0.0, True, False)
     assert pl._r_count[0] == n
     assert pl.v_residual_mean[0] < -cal.fault_detection.encoder_speed_mean_m_per_s
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_the_stop_zone_of_the_observer_includes_its_last_count(variant):
+    """At exactly ``encoder_stop_counts`` the screw is on the stop: a current pulling back into it
+    leaves the model speed at 0 (no residual, no condition) however long it lasts; one count
+    further out the same current drives the model screw backwards."""
+    cal, obs, ctrl, pl = _parts(variant)
+    n = cal.fault_detection.encoder_stop_counts
+    m = obs.maps
+    f = m.actuator_force_model(0.0, 0.0) / m.force_lever
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = (f - 300.0) / pl.kF
+    for _ in range(100):
+        obs.update(n, f)
+        pl.update(0, obs, ctrl, True, True, f)
+        assert pl.v_model[0] == 0.0 and not pl.encoder_bad[0]
+    _, obs, ctrl, pl = _parts(variant)
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = (f - 300.0) / pl.kF
+    for _ in range(5):
+        obs.update(n + 1, f)
+        pl.update(0, obs, ctrl, True, True, f)
+    assert pl.v_model[0] < 0.0
