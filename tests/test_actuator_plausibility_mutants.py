@@ -348,6 +348,10 @@ def test_force_band_edge_is_the_calibrated_mu_bound_plus_tolerance(variant):
         assert pl.encoder_bad[0] is bad
         assert pl.excess_N[0] == pytest.approx(fa - f_hi - (fd.encoder_force_tol_rel * fa + fd.encoder_force_tol_N),
                                                rel=1e-9)
+    obs.update(enc, 0.5 / m.force_lever)            # ~0 N: 0.5 N at the pack
+    pl.update(0, obs, ctrl, True, False)
+    assert pl.excess_N[0] == pytest.approx(0.5 - f_hi - (fd.encoder_force_tol_rel * 0.5 + fd.encoder_force_tol_N),
+                                           rel=1e-9)
     obs.update(enc, -500.0)
     pl.update(0, obs, ctrl, True, False)
     fa = -500.0 * m.force_lever
@@ -563,13 +567,24 @@ def test_a_backward_step_into_the_end_stop_zone_starts_at_rest(variant):
 # --- the seize check's frames ----------------------------------------------------------------
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_seize_check_counts_sensor_frames_from_frame_zero(variant):
-    """Sensor ticks 0, 1, 2, ... are consecutive frames: the seizure is found on the same tick as
-    without frame numbers (no restart after frame 0)."""
-    cal, obs, ctrl, pl = _parts(variant)
-    enc, f = _engaged(obs)
-    ref = _hold(pl, obs, ctrl, 0, lambda t: enc, f, 400.0, 80)
-    _, obs, ctrl, pl = _parts(variant)
-    assert _hold(pl, obs, ctrl, 0, lambda t: enc, f, 400.0, 80, sensor_ticks=lambda t: t) == ref > 0
+    """Sensor ticks 0, 1, 2, ... are consecutive frames: the model screw's travel is the same tick
+    by tick as without frame numbers (no restart after frame 0), and so is the detection tick."""
+    def run(sensor_ticks):
+        cal, obs, ctrl, pl = _parts(variant)
+        enc, f = _engaged(obs)
+        ctrl.mode = int(ActuatorMode.TORQUE)
+        ctrl.current_cmd_A = (f + 400.0) / pl.kF
+        path = []
+        for t in range(80):
+            if sensor_ticks:
+                pl.sensor_tick = t
+            obs.update(enc, f)
+            pl.update(0, obs, ctrl, True, True, f)
+            path.append((pl.s_exp[0], pl.seized[0]))
+        return path
+    ref = run(False)
+    assert any(s for _, s in ref) and any(x != 0.0 for x, _ in ref[:3])
+    assert run(True) == ref
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
