@@ -71,7 +71,8 @@ class BenchSensors:
         """Sample every sensor of ``bench`` (once per tick, in place). Encoder: travel to
         counts minus lost pulses. Force sensor: part friction, noise, drift, faults, range,
         then :func:`quantise`'s rounding. Torque sensors: range, then the same rounding.
-        Written out, not called per sensor: nine calls per tick fewer on the plant's path."""
+        The two actuator channels are written out in one loop (no call per sensor on the
+        plant's path); the four torque channels share :meth:`_torque`."""
         dt = bench.tick_s
         p = self.p
         f = self.faults
@@ -106,7 +107,7 @@ class BenchSensors:
             if meas > flim or meas < -flim:
                 saturated = True
                 meas = flim if meas > 0.0 else -flim
-            force[k] = round(meas / fstep) * fstep
+            force[k] = quantise(meas, fstep)
         self.force_saturated = saturated
         if f.speed_dropout:
             self.w_ps = self.w_c1 = self.w_c2 = self.w_wheel = 0.0
@@ -115,27 +116,17 @@ class BenchSensors:
             self.w_c1 = bench.i1 * bench.w_d
             self.w_c2 = bench.i2 * bench.w_d
             self.w_wheel = bench.w_v
-        tlim = p.torque_range
-        tstep = self.torque_step
-        sat = False
-        value = bench.T_ps
-        if value > tlim or value < -tlim:
-            sat = True
-            value = tlim if value > 0.0 else -tlim
-        self.T_ps = round(value / tstep) * tstep
-        value = bench.T_c1
-        if value > tlim or value < -tlim:
-            sat = True
-            value = tlim if value > 0.0 else -tlim
-        self.T_c1 = round(value / tstep) * tstep
-        value = bench.T_c2
-        if value > tlim or value < -tlim:
-            sat = True
-            value = tlim if value > 0.0 else -tlim
-        self.T_c2 = round(value / tstep) * tstep
-        value = bench.T_d
-        if value > tlim or value < -tlim:
-            sat = True
-            value = tlim if value > 0.0 else -tlim
-        self.T_d = round(value / tstep) * tstep
-        self.torque_saturated = sat
+        self.torque_saturated = False
+        self.T_ps = self._torque(bench.T_ps)
+        self.T_c1 = self._torque(bench.T_c1)
+        self.T_c2 = self._torque(bench.T_c2)
+        self.T_d = self._torque(bench.T_d)
+
+    def _torque(self, value: float) -> float:
+        """One torque sensor channel [Nm]: range (sets ``torque_saturated``), then
+        :func:`quantise`."""
+        lim = self.p.torque_range
+        if value > lim or value < -lim:
+            self.torque_saturated = True
+            value = lim if value > 0.0 else -lim
+        return quantise(value, self.torque_step)
