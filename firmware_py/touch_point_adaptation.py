@@ -327,14 +327,7 @@ class TouchPointAdaptation:
             # once the balance has shown a real offset, it is tracked for the rest of this launch
             # (a stop inside the deadband would leave ~8 Nm of eq-15 error: a long, hot slip)
             self._moving = True
-        step = lim.launch_rate_q_per_s * dt
-        if d > step:
-            d = step
-        elif d < -step:
-            d = -step
-        new = e.within_range(m.q_touch + d)
-        if new != m.q_touch:
-            self._set_q_touch(0, new)
+        self._step_toward(0, d, lim.launch_rate_q_per_s * dt)
 
     def _track_eq10(self, k: int, dt: float, tick: int) -> None:
         """Kiss-point tracking of clutch k on a pack without eq 15 (conventional, eq 10), in any
@@ -420,13 +413,18 @@ class TouchPointAdaptation:
         elif -lim.eq10_stop_q < d < lim.eq10_stop_q:
             self._end_eq10(k, tick)
             return
-        step = lim.eq10_rate_q_per_s * dt
+        self._step_toward(k, d, lim.eq10_rate_q_per_s * dt)
+
+    def _step_toward(self, k: int, d: float, step: float) -> None:
+        """Move clutch k's touch point by ``d`` [rad or m, the map's q], at most ``step`` this
+        tick, within the adaptation's range (the LAUNCH and the eq-10 tracking's rate limit)."""
         if d > step:
             d = step
         elif d < -step:
             d = -step
-        new = e.within_range(m.q_touch + d)
-        if new != m.q_touch:
+        q = self.est[k].maps.q_touch
+        new = self.est[k].within_range(q + d)
+        if new != q:
             self._set_q_touch(k, new)
 
     def _end_eq10(self, k: int, tick: int) -> None:
