@@ -176,22 +176,20 @@ def test_campaign_wear_in_the_launch_locks_up_only_with_the_tracking(monkeypatch
 
 
 @pytest.mark.slow
+def _launch_wear_bench():
+    """The campaign's conventional launch wear row (the bench's default wear, 30 ms into the
+    launch on clutch 1) as a started in-process bench."""
+    from plant_sim.fault_injection import FaultEvent
+    from tools.analysis.fault_campaign import start_campaign_bench
+    return start_campaign_bench([FaultEvent("clutch_wear", trigger="launch", delay_s=0.03,
+                                            clutch=1, value=math.nan)], "conventional")
+
+
 def test_bench_wear_in_the_launch_moves_the_map_onto_the_worn_touch_point():
     """In-process bench, wear injected 30 ms into the launch: LOCKUP ends in ENGAGED within its
     limit and the clutch-1 map sits within 0.03 mm (plate) of the worn touch point (the bench's
     0.21 mm is the test's reference, not the firmware's)."""
-    from plant_sim.fault_injection import FaultEvent, campaign_scenario
-    from tools.run.inprocess import InProcessBench
-    from brdct_common.bus_faults import BusFaultInjector
-    b = InProcessBench("upshift-validation", variant="conventional")
-    sc = campaign_scenario([FaultEvent("clutch_wear", trigger="launch", delay_s=0.03, clutch=1,
-                                       value=math.nan)])
-    sched = sc.fault_schedule
-    sched.bus_plant = BusFaultInjector("tx", tick_s=b.plant.bench.tick_s, seed=7).attach(b.plant_node)
-    sched.bus_firmware = BusFaultInjector("tx", tick_s=b.plant.bench.tick_s, seed=8).attach(b.fw_node)
-    b.plant.scenario = sc
-    b.plant.fault_schedule = sched
-    b.plant.start()
+    b = _launch_wear_bench()
     m = b.app.control.act1.maps
     q_cal = m.q_touch
     engaged = False
@@ -214,23 +212,12 @@ def test_the_tracking_ticks_are_allocation_free():
     search, the rate-limited tracking and the episode bookkeeping create nothing in the tick
     but the one log tuple per episode the adaptation documents (KNOWN allows it)."""
     from _alloc import TickAllocationChecker, register_codec_sources
-    from brdct_common.bus_faults import BusFaultInjector
-    from plant_sim.fault_injection import FaultEvent, campaign_scenario
     from test_tick_allocation_trace import KNOWN, TracedRun
-    from tools.run.inprocess import InProcessBench
 
     chk = TickAllocationChecker(allow=KNOWN)     # KNOWN allows the adaptation's log tuple
     run = TracedRun(chk)
-    b = InProcessBench("upshift-validation", variant="conventional")
+    b = _launch_wear_bench()
     register_codec_sources(b.fw_node.codebook)
-    sc = campaign_scenario([FaultEvent("clutch_wear", trigger="launch", delay_s=0.03, clutch=1,
-                                       value=math.nan)])
-    sched = sc.fault_schedule
-    sched.bus_plant = BusFaultInjector("tx", tick_s=b.plant.bench.tick_s, seed=7).attach(b.plant_node)
-    sched.bus_firmware = BusFaultInjector("tx", tick_s=b.plant.bench.tick_s, seed=8).attach(b.fw_node)
-    b.plant.scenario = sc
-    b.plant.fault_schedule = sched
-    b.plant.start()
     st = b.app.state
     m = b.app.control.act1.maps
     q0 = m.q_touch

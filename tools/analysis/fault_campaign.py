@@ -175,6 +175,26 @@ def _event(case: str, phase: str, clutch: int) -> FaultEvent:
                       value=value)
 
 
+def start_campaign_bench(events, variant: str = "brdct", observe_s: float = 0.4,
+                         recover: bool = False, mu_model_error: float = 0.0):
+    """An in-process launch + up-shift bench (tools.run.inprocess.InProcessBench) running the
+    campaign scenario of ``events`` (FaultEvent list), with the campaign's bus fault injectors
+    on both nodes (seeds 7 and 8), started; the caller steps and closes it."""
+    from tools.run.inprocess import InProcessBench
+
+    b = InProcessBench("upshift-validation", variant=variant)
+    sc = campaign_scenario(events, observe_s=observe_s, recover=recover)
+    sc.mu_model_error = mu_model_error
+    dt = b.plant.bench.tick_s
+    sched = sc.fault_schedule
+    sched.bus_plant = BusFaultInjector("tx", tick_s=dt, seed=7).attach(b.plant_node)
+    sched.bus_firmware = BusFaultInjector("tx", tick_s=dt, seed=8).attach(b.fw_node)
+    b.plant.scenario = sc
+    b.plant.fault_schedule = sched
+    b.plant.start()
+    return b
+
+
 def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0.4,
              delay_s: float | None = None, value: float | None = None,
              mu_model_error: float = 0.0) -> CampaignRow:
@@ -182,7 +202,6 @@ def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0
     after the phase trigger, default DELAY_S; ``value``: fault magnitude, default the kind's;
     ``mu_model_error``: BENCH_SCENARIO_CTRL.MuModelError of the run, relative)."""
     from tools.analysis.experiments import vehicle_jerk
-    from tools.run.inprocess import InProcessBench
     import numpy as np
 
     if case not in EXPECTED:
@@ -192,22 +211,14 @@ def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0
     if variant not in VARIANTS:
         raise ValueError(f"campaign variant {variant!r} unknown; known: {', '.join(VARIANTS)}")
     code_exp, reaction_exp, t_exp, clutch = expected_for(case, phase, variant)
-    recover = case == "bus_off"
-    b = InProcessBench("upshift-validation", variant=variant)
     ev = _event(case, phase, clutch)
     if delay_s is not None:
         ev.delay_s = delay_s
     if value is not None:
         ev.value = value
-    sc = campaign_scenario([ev], observe_s=observe_s, recover=recover)
-    sc.mu_model_error = mu_model_error
-    dt = b.plant.bench.tick_s
-    sched = sc.fault_schedule
-    sched.bus_plant = BusFaultInjector("tx", tick_s=dt, seed=7).attach(b.plant_node)
-    sched.bus_firmware = BusFaultInjector("tx", tick_s=dt, seed=8).attach(b.fw_node)
-    b.plant.scenario = sc
-    b.plant.fault_schedule = sched
-    b.plant.start()
+    b = start_campaign_bench([ev], variant, observe_s=observe_s, recover=case == "bus_off",
+                             mu_model_error=mu_model_error)
+    sched = b.plant.fault_schedule
     t_l, code_l, phase_l, tc1, tc2, wv, tps = [], [], [], [], [], [], []
     error = ""
     try:
@@ -245,6 +256,7 @@ def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0
             det_ms = (t_l[first] - t0) * 1e3
     i_start = min(range(len(t_l)), key=lambda i: abs(t_l[i] - t0)) if t0 == t0 and t_l else 0
     went_safe = any(p == int(Phase.FAULT_SAFE) for p in phase_l[i_start:])
+    sc = b.plant.scenario
     recovered = sc.t_recovered == sc.t_recovered
     if went_safe:
         reaction = SAFE + (" -> RESET_FAULT -> NEUTRAL" if recovered else "")
