@@ -10,20 +10,11 @@ import math
 
 import pytest
 
-from firmware_py.actuator_control import ActuatorMode, ClutchActuatorController
-from firmware_py.actuator_plausibility import ActuatorPlausibility
+from firmware_py.actuator_control import ActuatorMode
 from firmware_py.calibration import default_calibration_path, load_calibration
-from firmware_py.torque_observer import ClutchTorqueObserver
 
-TICK = 0.0005
-VARIANTS = ("brdct", "conventional")
-
-
-def _parts(variant):
-    cal = load_calibration(default_calibration_path(variant))
-    obs = ClutchTorqueObserver(cal, 1)
-    ctrl = ClutchActuatorController(cal, 1, observer=obs)
-    return cal, obs, ctrl, ActuatorPlausibility(cal, TICK)
+# tests/test_actuator_plausibility.py's rig: calibration, observer, controller, plausibility
+from test_actuator_plausibility import TICK, VARIANTS, _parts
 
 
 def _run(variant, net_N, ticks, v_cap=math.inf, v0=0.0, sensor_ticks=None):

@@ -5,20 +5,10 @@ ERROR leaves the window exactly window_size frames after it came), and the VALID
 applied on it too (a state entered under the looser INIT limits is left on the next OK)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from brdct_common.e2e_state_machine import E2EStateMachine, P_ERROR, P_OK, SM_INIT, SM_INVALID, SM_VALID
 
-
-@dataclass(frozen=True)
-class Cfg:
-    window_size: int
-    min_ok_state_init: int
-    max_error_state_init: int
-    min_ok_state_valid: int
-    max_error_state_valid: int
-    min_ok_state_invalid: int
-    max_error_state_invalid: int
+# the E2E_SM configuration record of tests/test_e2e_state_machine.py
+from test_e2e_state_machine import Cfg
 
 
 def test_an_error_leaves_the_window_after_window_size_frames_on_the_steady_path():

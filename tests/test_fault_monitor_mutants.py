@@ -5,42 +5,21 @@ expected tick counts are derived from the shipped limits (params/firmware_strate
 written as bare numbers."""
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import pytest
 
 from firmware_py import fault_monitor as fm
-from firmware_py.actuator_control import ActuatorMode, ClutchActuatorController
-from firmware_py.calibration import default_calibration_path, load_calibration
-from firmware_py.cli import DEFAULT_STRATEGY
-from firmware_py.strategy import load_strategy
-from firmware_py.torque_observer import ClutchTorqueObserver
+from firmware_py.actuator_control import ActuatorMode
 
-TICK = 0.0005
-S = load_strategy(DEFAULT_STRATEGY)
-LIM = S.plausibility
+# the rig of tests/test_fault_monitor.py: tick, limits, a live sensor, one monitor tick, rx
+# counters, a clutch's observer and controller
+from test_fault_monitor import LIM, S, TICK, _count, _noise, _rx, _tick
+from test_fault_monitor import _clutch as _fm_clutch
+
 DEB = fm.FaultMonitor(S, TICK).debounce_ticks      # fault_debounce_s / tick (4)
 
 
 def _mon(tick_s=TICK):
     return fm.FaultMonitor(S, tick_s)
-
-
-def _noise(i):
-    # a live force sensor: never bit-identical twice in a row
-    return 100.0 + (i % 7) * 0.6
-
-
-def _tick(f, i, e1=1000, e2=1000, f1=None, f2=None, w=50.0, ok=True, inputs=True, reset=False):
-    f.reset_requested = reset
-    f.update(ok, e1, e2, _noise(i) if f1 is None else f1, _noise(i + 3) if f2 is None else f2, w, inputs)
-    return f.finish_tick()
-
-
-def _rx(**kw):
-    d = dict(lost=0, crc_error=0, bad_length=0, repeated=0, out_of_order=0, unknown_id=0)
-    d.update(kw)
-    return SimpleNamespace(**d)
 
 
 # --- construction: debounce and hold at a coarse tick, the fresh state --------------------
@@ -498,14 +477,8 @@ def test_seized_actuator_latches_on_its_first_tick(k):
 
 # --- check_clutch ----------------------------------------------------------------------------
 def _clutch():
-    cal = load_calibration(default_calibration_path("brdct"))
-    obs = ClutchTorqueObserver(cal, 1)
-    ctrl = ClutchActuatorController(cal, 1, observer=obs)
+    _, obs, ctrl = _fm_clutch("brdct")
     return obs, ctrl
-
-
-def _count(obs, q):
-    return int(round(obs.maps.travel_from_q(q) / obs.maps.travel_per_count))
 
 
 def _spring_force(obs, enc, extra_Nm=0.0):
