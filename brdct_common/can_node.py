@@ -7,13 +7,13 @@ injection never touches them.
 """
 from __future__ import annotations
 
-import os
 import time
 
 import can
 
 from .codec import Codebook, MessageCodec
 from .dbc import load_database
+from .lockstep_spin import SpinPolicy, window_from_env
 from .rx_monitor import RxMonitor
 
 LOCKSTEP_PLANT_TICK = "LOCKSTEP_PLANT_TICK"
@@ -63,20 +63,10 @@ class CanNode:
         # frame id -> callable(msg): frames of these ids go to the callable instead of receive
         # supervision (the diagnostic ISO-TP link, firmware_py/diagnostics); recorded as usual
         self.rx_taps: dict = {}
-        # Lockstep waits poll the bus (non-blocking recv) up to this long before they sleep in
-        # the kernel: the peer's answer then costs no wake-up of a sleeping process/CPU (~100 us
-        # per hop on this VM, most of a lockstep tick when the host is idle). A poll that finds
-        # its CPU taken away (a gap between two polls > spin_gap_s: other processes need the
-        # CPU) stops polling for the next spin_backoff waits, so a busy host is not made
-        # busier. Off by default (BRDCT_LOCKSTEP_SPIN_S, seconds, e.g. 0.002, turns it on): on
-        # an idle host it took a two-process run from ~1.45x to ~2.5x real time, but under CPU
-        # hogs a plain poll fell to 0.19x (vs 0.8x) and the back-off is not yet tuned on this
-        # shared host. Real-time loops never wait here.
-        self.lockstep_spin_s = float(os.environ.get("BRDCT_LOCKSTEP_SPIN_S", "0"))
-        self.spin_gap_s = 100e-6
-        self.spin_backoff = 100
-        self._spin_skip = 0
-        self.spin_preempted = 0        # polls given up because the CPU was taken away
+        # Lockstep waits poll the bus for a short window before they sleep in the kernel, with
+        # a back-off on a contended host (brdct_common.lockstep_spin says why and how);
+        # $BRDCT_LOCKSTEP_SPIN_S sets the window, 0 turns it off. Real-time loops never wait here.
+        self.spin = SpinPolicy(window_from_env())
         # Lockstep batching: once this node has sent a lockstep frame it is a lockstep node, and
         # on a bus that can batch (brdct_unix: cork/uncork) the data frames of a tick travel
         # with the tick's lockstep frame in one datagram. The order of frames is unchanged and
@@ -221,25 +211,25 @@ class CanNode:
         for work in self.idle_work:     # the peer computes meanwhile: write recordings now
             work()
         bus = self.bus
-        if self._spin_skip > 0:
-            self._spin_skip -= 1
-        elif self.lockstep_spin_s > 0.0:
+        spin = self.spin
+        if spin.should_poll():
             clock = time.perf_counter
             last = clock()
-            spin_end = last + self.lockstep_spin_s
-            gap = self.spin_gap_s
+            spin_end = last + spin.window_s
+            gap = spin.gap_s
             while True:
                 msg = bus.recv(0.0)
                 if msg is not None:
                     self._handle(msg, now_s)
                     if cond():
+                        spin.on_answered()
                         return
                 now = clock()
                 if now - last > gap:        # descheduled while polling: the CPU is contended
-                    self.spin_preempted += 1
-                    self._spin_skip = self.spin_backoff
+                    spin.on_preempted()
                     break
-                if now > spin_end:
+                if now > spin_end:          # no answer within the window: sleep instead
+                    spin.on_timeout()
                     break
                 last = now
         deadline = time.monotonic() + timeout_wall_s

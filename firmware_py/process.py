@@ -212,6 +212,7 @@ class TcuProcess:
             "deadline": self.monitor.summary(),
             "clock_t0_perf_s": self.clock_t0_s,
             "stalls": self.stalls.summary(),
+            "lockstep_spin": self.node.spin.summary(),
             # receive gaps past the message timeout (host monotonic start; input-timeout attribution)
             "rx_gaps": rx.gap_summary(),
             "rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,

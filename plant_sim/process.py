@@ -417,7 +417,7 @@ class PlantProcess:
             # lockstep: the wall time spent waiting for the firmware (its tick, both bus hops and
             # the plant's deferred recording writes, which run at the start of the wait)
             "lockstep_wait_s": self.lockstep_wait_s,
-            "lockstep_spin_preempted": getattr(node, "spin_preempted", 0),
+            "lockstep_spin": node.spin.summary(),
             "error": error,
             # CAN log timestamps are this Unix time + simulated time (brdct_common.recording)
             "can_log_time_origin_unix_s": getattr(getattr(node.bus, "recorder", None), "time_offset_s", None),

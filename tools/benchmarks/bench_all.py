@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import shutil
 import statistics
 import tempfile
@@ -153,11 +154,22 @@ def inprocess_speed(stock_virtual: bool) -> float:
     return bench.tick * bench.plant.bench.tick_s / wall
 
 
-def two_process_speed(out: Path) -> dict:
+def two_process_speed(out: Path, spin_window_s: float | None = None) -> dict:
     """The plant's summary of one two-process lockstep run (speed_vs_realtime, wall_time_s,
-    lockstep_wait_s, ticks)."""
+    lockstep_wait_s, lockstep_spin, ticks). ``spin_window_s`` sets both processes' lockstep
+    poll window ($BRDCT_LOCKSTEP_SPIN_S; 0 = always sleep); None keeps the default."""
+    from brdct_common.lockstep_spin import ENV_WINDOW
     from tools.run.launcher import run_bench
-    r = run_bench(SCENARIO, out, bus="brdct_unix", quiet=True)
+    saved = os.environ.get(ENV_WINDOW)
+    try:
+        if spin_window_s is not None:
+            os.environ[ENV_WINDOW] = repr(float(spin_window_s))
+        r = run_bench(SCENARIO, out, bus="brdct_unix", quiet=True)
+    finally:
+        if saved is None:
+            os.environ.pop(ENV_WINDOW, None)
+        else:
+            os.environ[ENV_WINDOW] = saved
     plant = r.get("plant") or {}
     if not plant.get("success"):
         raise RuntimeError(f"two-process {SCENARIO}: {plant.get('reason') or r}")
@@ -213,6 +225,7 @@ def main(argv=None) -> int:
         ip_old = inprocess_speed(stock_virtual=True)
         split = inprocess_split()
         two = None if args.no_two_process else two_process_speed(Path(tmp) / "two-process")
+        two_sleep = None if args.no_two_process else two_process_speed(Path(tmp) / "two-process-sleep", 0.0)
         ops = None if args.no_opcodes else opcodes_per_tick()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -230,6 +243,7 @@ def main(argv=None) -> int:
         two_tick = two["wall_time_s"] / two["ticks"]
         two_wait = two.get("lockstep_wait_s", 0.0) / two["ticks"]
         two_proj = TICK_S / max(two_tick - app_excess, 1e-9)
+        sp = two["lockstep_spin"]
     rows = [
         ("full firmware tick on brdct_unix, median", f"{statistics.median(unix['full']) * us:.1f} us",
          "<= 40 us", f"stock virtual bus: {statistics.median(stock['full']) * us:.1f} us"),
@@ -247,12 +261,16 @@ def main(argv=None) -> int:
         ("  projected with the application at 20 us", f"{ip_proj:.1f}x real time", ">= 10x",
          f"median tick - {app_excess * us:.1f} us"),
         ("two-process lockstep over brdct_unix",
-         "skipped" if two is None else f"{two['speed_vs_realtime']:.2f}x real time", ">= 4x", "real time: 1x"),
+         "skipped" if two is None else f"{two['speed_vs_realtime']:.2f}x real time", ">= 4x",
+         "skipped" if two_sleep is None else f"waits never poll: {two_sleep['speed_vs_realtime']:.2f}x"),
     ]
     if two is not None:
         rows += [
             ("  plant busy / hand-over to the firmware, mean", f"{(two_tick - two_wait) * us:.1f} / {two_wait * us:.1f} us",
              "", f"tick {two_tick * us:.1f} us (hand-over: firmware tick, both bus hops, wake-ups)"),
+            ("  plant's lockstep waits: polled / answered polling", f"{sp['polls']} / {sp['answered']}", "",
+             f"of {two['ticks']} (back-off: {sp['preempted']} preempted, {sp['timeouts']} unanswered polls;"
+             f" brdct_common.lockstep_spin)"),
             ("  projected with the application at 20 us", f"{two_proj:.2f}x real time", ">= 4x",
              f"mean tick - {app_excess * us:.1f} us"),
         ]

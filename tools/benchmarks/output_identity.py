@@ -26,7 +26,7 @@ from pathlib import Path
 RUNS = tuple((sc, var) for sc in ("upshift-validation", "tieup", "downshift", "launch")
              for var in ("brdct", "conventional"))
 TIMING_COLUMNS = ("compute_us",)
-TIMING_KEYS = ("wall_time_s", "speed_vs_realtime", "lockstep_wait_s", "lockstep_spin_preempted",
+TIMING_KEYS = ("wall_time_s", "speed_vs_realtime", "lockstep_wait_s", "lockstep_spin",
                "plant_tick_compute", "plant_stalls", "params_source",
                "can_log_time_origin_unix_s")   # two-process runs: the Unix time of sim time 0
 
