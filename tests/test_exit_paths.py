@@ -14,6 +14,7 @@ import time
 
 import pytest
 
+from _signals import sigint_default
 from brdct_common.recording import read_can_log, read_signals
 
 
@@ -58,10 +59,11 @@ def _start(tmp_path, name):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     fw = subprocess.Popen([sys.executable, "-m", "firmware_py", "--bus", "brdct_unix", "--channel", ch,
                            "--out", str(out), "--peer-timeout", "2"], env=env,
-                          stderr=subprocess.PIPE, text=True)
+                          stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
     pl = subprocess.Popen([sys.executable, "-m", "plant_sim", "--bus", "brdct_unix", "--channel", ch,
                            "--scenario", "upshift-validation", "--out", str(out),
-                           "--peer-timeout", "2"], env=env, stderr=subprocess.PIPE)
+                           "--peer-timeout", "2"], env=env, stderr=subprocess.PIPE,
+                          preexec_fn=sigint_default)
     try:
         _wait_driving_in_gear_1(pl)
     except BaseException:

@@ -134,6 +134,30 @@ def test_jerk_filter_keeps_shuffle_band_and_removes_high_frequency():
     assert np.max(np.abs(jerk_r[mid])) < 0.01 * expect
 
 
+def test_the_jerk_near_a_records_end_is_the_drive_lines():
+    """A wheel speed that accelerates along a 2 Hz shuffle and is cut off mid-swing (a record
+    ending after the shift). Up to jerk_edge_index the filtered jerk's maximum is the shuffle's
+    true jerk amplitude (within 12 %): the record is padded with JERK_PAD_S of odd extension.
+    With scipy's default 13.5 ms pad the filter's start-up set the maximum (7x the amplitude at
+    the end, +20 % still 0.1 s before it)."""
+    from scipy.signal import butter, sosfiltfilt
+    r_w, amp, f = 0.3, 0.01, 2.0
+    t = np.arange(0.0, 1.83, DT)               # ends between two shuffle extremes
+    v = 2.0 + 0.6 * t + amp * np.sin(2 * np.pi * f * t)
+    true_amp = amp * (2 * np.pi * f) ** 2      # 1.58 m/s^3
+    i1 = ex.jerk_edge_index(t)
+    assert t[i1 - 1] <= t[-1] - ex.JERK_EDGE_S < t[i1]
+    body = slice(int(0.3 / DT), i1)
+    _, jerk = ex.vehicle_jerk(t, v / r_w, r_w)
+    assert np.max(np.abs(jerk[body])) == pytest.approx(true_amp, rel=0.12)
+    sos = butter(ex.JERK_ORDER, ex.JERK_CUTOFF_HZ, btype="low", fs=1 / DT, output="sos")
+    w_default = sosfiltfilt(sos, v / r_w)
+    jerk_default = np.gradient(r_w * np.gradient(w_default, t), t)
+    assert np.max(np.abs(jerk_default[body])) > 1.15 * true_amp
+    assert np.max(np.abs(jerk_default)) > 5 * true_amp
+    assert ex.jerk_edge_index(t[:0]) == 0 and ex.jerk_edge_index(t[:10]) == 0
+
+
 def test_settling_time_of_first_order_approach_is_tau_ln4():
     """y = y_f (1 - exp(-t/tau)): |e| = y_f exp(-t/tau) falls to 25 % of its peak at tau ln 4."""
     tau, y_f = 0.2, 150.0

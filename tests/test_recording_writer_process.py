@@ -16,6 +16,7 @@ import sys
 import can
 import pytest
 
+from _signals import sigint_default
 from brdct_common.recording import CanRecorder, mf4_available, read_can_log
 
 T0 = 1765550000.125
@@ -111,7 +112,8 @@ def test_files_complete_when_the_recording_process_is_killed_or_interrupted(tmp_
     ignores SIGINT, the recording process's finally closes the pipe. The test waits for the
     writer to exit by reading its inherited stderr pipe to the end."""
     proc = subprocess.Popen([sys.executable, "-c", RECORDING_PROCESS, str(tmp_path)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=sigint_default)
     try:
         assert proc.stdout.readline().strip() == "recorded"
         if how == "sigkill":

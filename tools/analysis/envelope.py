@@ -78,12 +78,13 @@ def run_cell(task: dict) -> dict:
     """One grid cell in lockstep, in this process; returns its row. Never raises for a failed
     run (``completed`` False, ``reason`` says why). Module level: spawn workers pickle it."""
     from firmware_py.phases import AbortReason
-    from tools.analysis.experiments import vehicle_jerk
+    from tools.analysis.experiments import jerk_edge_index, vehicle_jerk
     from tools.run.inprocess import InProcessBench
 
     row = dict(task)
     row.update(completed=False, fault_safe=False, fault_code=0, fault_name="", abort_reason="",
-               reason="", max_jerk_m_per_s3=None, peak_negative_torque_Nm=None, shift_time_s=None,
+               reason="", max_jerk_m_per_s3=None, max_jerk_t_s=None, peak_negative_torque_Nm=None,
+               shift_time_s=None,
                mu_phys_shift_start=None, sim_time_s=None)
     t0 = time.perf_counter()
     try:
@@ -132,7 +133,12 @@ def run_cell(task: dict) -> dict:
             i0 = int(np.searchsorted(t[:k], ts))
             if k - i0 > 10:
                 _, jerk = vehicle_jerk(t[:k], w_v[:k], plant.params.drivetrain.wheel_radius)
-                row["max_jerk_m_per_s3"] = float(np.max(np.abs(jerk[i0:k])))
+                # up to the filter's end effect (JERK_EDGE_S before the record ends)
+                i1 = max(i0 + 1, jerk_edge_index(t[:k]))
+                aj = np.abs(jerk[i0:i1])
+                m = int(np.argmax(aj))
+                row["max_jerk_m_per_s3"] = float(aj[m])
+                row["max_jerk_t_s"] = float(t[i0 + m])
                 neg = min(float(tc1[i0:k].min()), float(tc2[i0:k].min()), 0.0)
                 row["peak_negative_torque_Nm"] = 0.0 - neg if neg < 0.0 else 0.0
             if not math.isnan(te):
@@ -175,7 +181,8 @@ def run_tasks(tasks: list[dict], jobs: int, progress=None) -> list[dict]:
 # outputs
 CSV_COLUMNS = ("scenario", "variant", "mu_model_error", "mu_scale", "disk_temp_c", "mu_phys_shift_start",
                "completed", "fault_safe", "fault_code", "fault_name", "abort_reason", "reason",
-               "max_jerk_m_per_s3", "peak_negative_torque_Nm", "shift_time_s", "sim_time_s", "wall_s")
+               "max_jerk_m_per_s3", "max_jerk_t_s", "peak_negative_torque_Nm", "shift_time_s", "sim_time_s",
+               "wall_s")
 
 
 def _cell_text(r: dict) -> str:

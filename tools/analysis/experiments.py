@@ -42,6 +42,15 @@ TRANSMIT_MIN_NM = 1.0            # ... and "transmitting" when |T_c| (torque sen
                                  # clutch slips at 0 Nm, where every model is trivially right
 JERK_CUTOFF_HZ = 10.0            # zero-phase Butterworth low-pass on the wheel speed
 JERK_ORDER = 4
+# The zero-phase filter's end effects. sosfiltfilt's default pad is 27 samples (13.5 ms), much
+# shorter than the 10 Hz filter's transient (~0.2 s): within 0.1 s of a record's end the jerk
+# was the filter's start-up, not the drive line's (the flat launch: 19.0 m/s^3 in its last
+# 0.1 s, ~2 in the wheel acceleration). So the record is padded with JERK_PAD_S of its odd
+# extension (the trend continued through the end point), and maxima still leave out the last
+# JERK_EDGE_S, where the extension's mirrored curvature remains (test_experiments: a 1.6 m/s^3
+# shuffle cut mid-swing reads within 12 % up to there, 7x too high at the very end unpadded).
+JERK_PAD_S = 3.0 / JERK_CUTOFF_HZ
+JERK_EDGE_S = 1.0 / JERK_CUTOFF_HZ
 SETTLING_FRACTION = 0.25         # Table 4's "25 % settling time"
 SETTLING_TAIL_S = 0.2            # final value = mean drive torque over the last 0.2 s
 COMFORT_JERK_M_PER_S3 = 18.0         # fallback when reported.toml is absent (Gillespie, paper [36])
@@ -222,13 +231,23 @@ def shift_window(phase: np.ndarray) -> ShiftWindow | None:
 
 # ------------------------------------------------------------------------------------------
 # comfort figures
+def jerk_edge_index(t: np.ndarray, edge_s: float = JERK_EDGE_S) -> int:
+    """End index (exclusive) of the samples at least ``edge_s`` [s] before the record's last one:
+    ``jerk[i0:jerk_edge_index(t)]`` leaves out the filter's end effect (JERK_EDGE_S)."""
+    t = np.asarray(t, float)
+    if t.size == 0:
+        return 0
+    return int(np.searchsorted(t, t[-1] - edge_s, side="right"))
+
+
 def vehicle_jerk(t: np.ndarray, w_wheel: np.ndarray, wheel_radius_m: float,
                  cutoff_hz: float | None = JERK_CUTOFF_HZ, order: int = JERK_ORDER
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Vehicle acceleration a = r_w dw_v/dt [m/s^2] and jerk da/dt [m/s^3] from the wheel speed.
 
     The wheel speed w_v [rad/s] is first low-passed with a zero-phase Butterworth filter
-    (scipy sosfiltfilt, ``order`` per pass, ``cutoff_hz``; None = unfiltered), then
+    (scipy sosfiltfilt, ``order`` per pass, ``cutoff_hz``; None = unfiltered; the ends padded
+    with JERK_PAD_S of odd extension, see JERK_EDGE_S for what remains there), then
     differentiated twice with second-order central differences (numpy.gradient). Why filter:
     differentiating twice multiplies a component at f by (2 pi f)^2, so the stick/slip torque
     steps and the actuator mode (~25 Hz) would dominate an unfiltered jerk through the 0.5 ms
@@ -247,7 +266,7 @@ def vehicle_jerk(t: np.ndarray, w_wheel: np.ndarray, wheel_radius_m: float,
         if cutoff_hz >= 0.5 * fs:
             raise ValueError(f"vehicle_jerk: cutoff {cutoff_hz} Hz not below Nyquist {0.5 * fs} Hz")
         sos = butter(order, cutoff_hz, btype="low", fs=fs, output="sos")
-        w = sosfiltfilt(sos, w)
+        w = sosfiltfilt(sos, w, padtype="odd", padlen=min(t.size - 1, int(round(JERK_PAD_S * fs))))
     accel = wheel_radius_m * np.gradient(w, t)
     jerk = np.gradient(accel, t)
     return accel, jerk
@@ -681,7 +700,7 @@ def analyse_tieup(run: RunData, variant: str, paper: dict | None, out_dir: Path 
     st = settling_time(t, tr["T_d"], t0)
     m = {"peak_negative_torque_Nm": max(0.0, -float(np.min(tr["T_c1"][win.start:win.end]))),
          "torque_phase_s": float(t[i_end] - t[win.torque[0]]),
-         "max_jerk_m_per_s3": float(np.max(np.abs(jerk[win.start:]))),
+         "max_jerk_m_per_s3": float(np.max(np.abs(jerk[win.start:max(win.start + 1, jerk_edge_index(t))]))),
          "settling_25_s": st["settling_s"],
          "settling_25_censored": st["censored"],
          "drive_torque_final_Nm": st["final_value"],
