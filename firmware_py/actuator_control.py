@@ -252,9 +252,14 @@ class ClutchActuatorController:
         step = v_new * dt
         if (d >= 0.0 and step >= d) or (d <= 0.0 and step <= d):
             self.position_ref = x_target            # arrived this tick
+            # the reference moves at the target's pace: zeroing its speed on an arrival closer
+            # than a creep step made a slowly moving target's reference restart from rest every
+            # few ticks, and each restart's m_eq a_ref was fed forward while the stop never was
+            # (+394 N on average: the conventional on-coming clutch 0.38 mm past its reference,
+            # 22 against 13 Nm in the torque phase; test_actuator_control). A target at rest
+            # gives d = 0, so v = 0, on the next tick.
             v_new = d / dt if dist <= vmax * dt else v_new
             a_ref = 0.0
-            v_new = 0.0 if dist <= g.creep_speed_m_per_s * dt else v_new
         else:
             self.position_ref += step
             a_ref = dv / dt

@@ -80,6 +80,31 @@ def test_conventional_eq34_torque_step(target):
     assert max(r[1] for r in rows) < 1.15 * true_final
 
 
+def test_conventional_torque_ramp_is_tracked_without_an_acceleration_bias():
+    """Conventional pack, a torque ramp like the torque phase's (5 -> 25 Nm in 0.25 s after a
+    settled 5 Nm): the position target then moves ~2.5 mm/s, less than a creep step per tick.
+    The profiled reference must follow it at its pace: when each arrival zeroed the reference's
+    speed, it restarted from rest every few ticks and the m_eq a_ref of each restart was fed
+    forward (the stops never were): the 197 kg equivalent mass's +0.6 kN kicks pushed the
+    actuator 0.41 mm past its reference. Checked: during the ramp the encoder stays within
+    0.1 mm of the reference and the eq-34 model torque within 2 Nm of the ramp."""
+    cal = CAL_CONV
+    bench = ReferenceBench("conventional", mu=0.35)
+    ctl = ClutchActuatorController(cal, 1)
+    worst_x = worst_t = 0.0
+    n_hold, n_ramp = int(0.4 / DT), int(0.25 / DT)
+    for k in range(n_hold + n_ramp):
+        target = 5.0 if k < n_hold else 5.0 + 20.0 * (k - n_hold) / n_ramp
+        ctl.set_torque(target)
+        i = ctl.step(bench.encoder_count(), bench.force_measured(), DT)
+        bench.step(i, DT)
+        if k >= n_hold + 100:          # after the ramp's first 50 ms (the torque rate limit)
+            worst_x = max(worst_x, abs(ctl.x_r - ctl.position_ref))
+            worst_t = max(worst_t, abs(ctl.observer.T_conv - target))
+    assert worst_x < 1e-4, worst_x
+    assert worst_t < 2.0, worst_t
+
+
 def test_position_mu_inverse_model_transfers_mu_error_mu_free_does_not():
     """Sec 3.4 tie-up mechanism: with the disk's mu 20 % above the actuator model's
     (mu_disk = 1.2 mu_model), the position_mu inverse model delivers ~1.2x the requested torque

@@ -155,23 +155,28 @@ def test_a_broken_force_reading_cannot_walk_the_map_beyond_max_offset():
     assert m.q_touch == pytest.approx(q_cal + tpa.lim.max_offset_q)
 
 
-def _launch_row(track: bool, monkeypatch):
+def _launch_row(track: bool, monkeypatch, value=None):
     from tools.analysis import fault_campaign as fc
     if not track:
         monkeypatch.setattr(TouchPointAdaptation, "_track_eq10", lambda self, k, dt, tick: None)
-    return fc.run_case("clutch_wear", "launch", "conventional")
+    return fc.run_case("clutch_wear", "launch", "conventional", value=value)
 
 
 @pytest.mark.slow
 def test_campaign_wear_in_the_launch_locks_up_only_with_the_tracking(monkeypatch):
     """Fault campaign row clutch_wear/launch, conventional (0.84 mm of release travel 30 ms into
-    the launch, both clutches): with the tracking, warning 46 and no FAULT_SAFE; without it, the
-    lock-up times out (code 2) and the firmware goes to FAULT_SAFE."""
+    the launch, both clutches): with the tracking, warning 46 and no FAULT_SAFE. At 1.2 mm (0.3 mm
+    of plate travel) the lock-up times out without the tracking (code 2, FAULT_SAFE) and completes
+    with it (warning 46). (At the default 0.84 mm it completed without the tracking too once the
+    position loop stopped feeding forward its creep restarts, fc3335c..: the loop's 0.4 mm
+    overshoot had been part of what a late touch point cost.)"""
     row = _launch_row(True, monkeypatch)
     assert row.code == WARN_TOUCH_POINT and row.reaction == "warning, continue", row
     assert row.peak_negative_torque_Nm > -1.0
+    worn = _launch_row(True, monkeypatch, value=1.2e-3)
+    assert worn.code == WARN_TOUCH_POINT and worn.reaction == "warning, continue", worn
     monkeypatch.undo()
-    off = _launch_row(False, monkeypatch)
+    off = _launch_row(False, monkeypatch, value=1.2e-3)
     assert off.code == FAULT_PHASE_TIMEOUT and off.reaction.startswith("FAULT_SAFE"), off
 
 
