@@ -306,7 +306,11 @@ def _wait_samples(collector, n, what):
 
 @pytest.mark.slow
 def test_daq_two_seconds_and_live_calibration_against_firmware_log(tmp_path):
-    plant = ["--max-seconds", "3.5"]
+    # The lockstep run does not wait for the master: whatever it simulates while the master
+    # connects and configures DAQ is lost to the DAQ. 3.5 s (7000 ticks) left 3000 ticks for
+    # that; measured, the DAQ's first tick was 1300-2534 in 4 quiet runs (polling lockstep waits
+    # or not) and 3744 in one fresh-clone CI run (3256 of 4001 samples). 8 s leaves ~12 000.
+    plant = ["--max-seconds", "8.0"]
     _join(*_bench_thread(tmp_path / "ref", bus="brdct_unix", extra_plant=plant))
     iface, ch = resolve_bus("brdct_unix", None)
     xbus = open_bus(iface, second_channel(iface, ch), fd=False)
