@@ -31,7 +31,7 @@ LOCKUP_JERK_LIMIT_MPS3 = 10.0
 
 def analyse_drive_away(tr: dict, wheel_radius_m: float, t_pedal_s: float) -> dict:
     """Figures (see module doc) from arrays ``time_s, w_ps, w_c1, w_v, T_c1, stuck1``."""
-    from tools.analysis.experiments import jerk_edge_index, vehicle_jerk
+    from tools.analysis.experiments import peak_jerk, vehicle_jerk
     t = np.asarray(tr["time_s"], float)
     if t.size < 10 or not math.isfinite(t_pedal_s):
         raise ValueError(f"analyse_drive_away: {t.size} samples, pedal at {t_pedal_s!r} s")
@@ -56,8 +56,7 @@ def analyse_drive_away(tr: dict, wheel_radius_m: float, t_pedal_s: float) -> dic
     out = {"t_pedal_s": float(t_pedal_s), "t_lockup_s": None, "slip_duration_s": None,
            "lockup_jerk_mps3": None, "lockup_jerk_limit_mps3": LOCKUP_JERK_LIMIT_MPS3,
            "slip_start_jerk_mps3": None,
-           # up to the filter's end effect (experiments.JERK_EDGE_S before the record ends)
-           "max_jerk_mps3": float(np.max(np.abs(jerk[i0:max(i0 + 1, jerk_edge_index(t))]))) if t.size - i0 > 2 else None}
+           "max_jerk_mps3": peak_jerk(t, jerk, i0)[0] if t.size - i0 > 2 else None}
     i_end = i_lock if i_lock is not None else t.size - 1
     slip = w_ps - w_c1
     p = T_c1[i0:i_end + 1] * slip[i0:i_end + 1]

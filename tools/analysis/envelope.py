@@ -78,7 +78,7 @@ def run_cell(task: dict) -> dict:
     """One grid cell in lockstep, in this process; returns its row. Never raises for a failed
     run (``completed`` False, ``reason`` says why). Module level: spawn workers pickle it."""
     from firmware_py.phases import AbortReason
-    from tools.analysis.experiments import jerk_edge_index, vehicle_jerk
+    from tools.analysis.experiments import peak_jerk, vehicle_jerk
     from tools.run.inprocess import InProcessBench
 
     row = dict(task)
@@ -133,12 +133,9 @@ def run_cell(task: dict) -> dict:
             i0 = int(np.searchsorted(t[:k], ts))
             if k - i0 > 10:
                 _, jerk = vehicle_jerk(t[:k], w_v[:k], plant.params.drivetrain.wheel_radius)
-                # up to the filter's end effect (JERK_EDGE_S before the record ends)
-                i1 = max(i0 + 1, jerk_edge_index(t[:k]))
-                aj = np.abs(jerk[i0:i1])
-                m = int(np.argmax(aj))
-                row["max_jerk_m_per_s3"] = float(aj[m])
-                row["max_jerk_t_s"] = float(t[i0 + m])
+                peak, i_peak = peak_jerk(t[:k], jerk, i0)
+                row["max_jerk_m_per_s3"] = peak
+                row["max_jerk_t_s"] = float(t[i_peak])
                 neg = min(float(tc1[i0:k].min()), float(tc2[i0:k].min()), 0.0)
                 row["peak_negative_torque_Nm"] = 0.0 - neg if neg < 0.0 else 0.0
             if not math.isnan(te):

@@ -240,6 +240,15 @@ def jerk_edge_index(t: np.ndarray, edge_s: float = JERK_EDGE_S) -> int:
     return int(np.searchsorted(t, t[-1] - edge_s, side="right"))
 
 
+def peak_jerk(t: np.ndarray, jerk: np.ndarray, i0: int) -> tuple[float, int]:
+    """max |jerk| [m/s^3] from sample ``i0`` up to the filter's end effect (jerk_edge_index; at
+    least sample i0 itself) and the index of that maximum: every max-jerk figure's window."""
+    i1 = max(i0 + 1, jerk_edge_index(t))
+    aj = np.abs(np.asarray(jerk)[i0:i1])
+    m = int(np.argmax(aj))
+    return float(aj[m]), i0 + m
+
+
 def vehicle_jerk(t: np.ndarray, w_wheel: np.ndarray, wheel_radius_m: float,
                  cutoff_hz: float | None = JERK_CUTOFF_HZ, order: int = JERK_ORDER
                  ) -> tuple[np.ndarray, np.ndarray]:
@@ -700,7 +709,7 @@ def analyse_tieup(run: RunData, variant: str, paper: dict | None, out_dir: Path 
     st = settling_time(t, tr["T_d"], t0)
     m = {"peak_negative_torque_Nm": max(0.0, -float(np.min(tr["T_c1"][win.start:win.end]))),
          "torque_phase_s": float(t[i_end] - t[win.torque[0]]),
-         "max_jerk_m_per_s3": float(np.max(np.abs(jerk[win.start:max(win.start + 1, jerk_edge_index(t))]))),
+         "max_jerk_m_per_s3": peak_jerk(t, jerk, win.start)[0],
          "settling_25_s": st["settling_s"],
          "settling_25_censored": st["censored"],
          "drive_torque_final_Nm": st["final_value"],

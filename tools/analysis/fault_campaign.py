@@ -207,7 +207,7 @@ def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0
     """One campaign row: run the launch + up-shift with ``case`` injected in ``phase`` (``delay_s``
     after the phase trigger, default DELAY_S; ``value``: fault magnitude, default the kind's;
     ``mu_model_error``: BENCH_SCENARIO_CTRL.MuModelError of the run, relative)."""
-    from tools.analysis.experiments import jerk_edge_index, vehicle_jerk
+    from tools.analysis.experiments import peak_jerk, vehicle_jerk
     import numpy as np
 
     if case not in EXPECTED:
@@ -280,8 +280,7 @@ def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0
             lo_j = max(0, lo - 200)
             tj = np.asarray(t_l[lo_j:])
             _, j = vehicle_jerk(tj, np.asarray(wv[lo_j:]), r_w)
-            # up to the filter's end effect (experiments.JERK_EDGE_S before the record ends)
-            jerk = float(np.max(np.abs(j[lo - lo_j:max(lo - lo_j + 1, jerk_edge_index(tj))])))
+            jerk = peak_jerk(tj, j, lo - lo_j)[0]
     # safe state: at the end (or at recovery) the clutches carry nothing and the PS request is 0.
     # A clutch whose actuator is seized cannot be opened by any firmware: for actuator_stall the
     # seized clutch is exempt and the other clutch must carry nothing.
