@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import os
 import shutil
 import statistics
 import tempfile
@@ -160,16 +159,8 @@ def two_process_speed(out: Path, spin_window_s: float | None = None) -> dict:
     poll window ($BRDCT_LOCKSTEP_SPIN_S; 0 = always sleep); None keeps the default."""
     from brdct_common.lockstep_spin import ENV_WINDOW
     from tools.run.launcher import run_bench
-    saved = os.environ.get(ENV_WINDOW)
-    try:
-        if spin_window_s is not None:
-            os.environ[ENV_WINDOW] = repr(float(spin_window_s))
-        r = run_bench(SCENARIO, out, bus="brdct_unix", quiet=True)
-    finally:
-        if saved is None:
-            os.environ.pop(ENV_WINDOW, None)
-        else:
-            os.environ[ENV_WINDOW] = saved
+    env = None if spin_window_s is None else {ENV_WINDOW: repr(float(spin_window_s))}
+    r = run_bench(SCENARIO, out, bus="brdct_unix", quiet=True, extra_env=env)
     plant = r.get("plant") or {}
     if not plant.get("success"):
         raise RuntimeError(f"two-process {SCENARIO}: {plant.get('reason') or r}")

@@ -135,8 +135,9 @@ def supervise(pl: subprocess.Popen, fw: subprocess.Popen, deadline: float, progr
 def run_bench(scenario: str, out: Path, *, bus: str = "auto", channel: str | None = None,
               clock: str = "lockstep", variant: str = "brdct", extra_plant: list[str] | None = None,
               extra_firmware: list[str] | None = None, quiet: bool = False,
-              timeout_s: float = 1800.0) -> dict:
-    """Run one scenario with both processes; returns the combined result dict."""
+              timeout_s: float = 1800.0, extra_env: dict[str, str] | None = None) -> dict:
+    """Run one scenario with both processes; returns the combined result dict. ``extra_env``:
+    variables set for both processes on top of this one's environment."""
     iface, ch = resolve_bus(bus, channel)
     out.mkdir(parents=True, exist_ok=True)
     py = sys.executable
@@ -147,7 +148,7 @@ def run_bench(scenario: str, out: Path, *, bus: str = "auto", channel: str | Non
     if clock == "realtime":
         fw_cmd.append("--realtime-setup")
         pl_cmd.append("--realtime-setup")
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env = dict(os.environ, PYTHONUNBUFFERED="1", **(extra_env or {}))
     t0 = time.monotonic()
     fw = subprocess.Popen(fw_cmd, env=env, stderr=subprocess.PIPE, text=True)
     time.sleep(0.3 if iface != "socketcan" else 0.1)   # firmware listens before the plant talks
