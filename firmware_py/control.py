@@ -260,10 +260,10 @@ class Control:
                 # with that extra torque: the jerk peak. The PS keeps the driver torque until the
                 # clamp ramp (_cmd_slip_hold) has broken it away; the slip plan starts there.
                 t0 = self.ds_break_t
+                w_off = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
                 if t0 < 0.0:
                     self.ds_slip_rate += ((slip - self.ds_slip_prev) / self.dt - self.ds_slip_rate) * self._ds_rate_k
                     self.ds_slip_prev = slip
-                    w_off = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
                     if pin.w_ps - w_off > self._ds_break_slip:
                         t0 = self.ds_break_t = pt
                         t_est = st.T1_est if pout.offgoing == 1 else st.T2_est
@@ -285,7 +285,6 @@ class Control:
                         self.ds_T_ps_lp = pin.driver_torque_Nm
                         return
                 tp = pt - t0
-                w_off = pin.w_c1 if pout.offgoing == 1 else pin.w_c2
                 if tp > self._ds_rise_s * 0.2 and pin.w_ps - w_off < 0.5 * self._ds_break_slip:
                     # locked again (a mu-based model's driver torque is more than the PS gives
                     # when its mu is off: 35 Nm real at MuModelError -0.4, 80 degC): back to the
