@@ -109,11 +109,14 @@ def test_asc_start_with_any_millisecond_reads_back_exact(tmp_path, ms):
     rec.close()
     head = open(rec.paths["asc"]).readline()
     assert f".{ms:03d} " in head, head
-    want = [round(base + k * DT, 5) for k in range(5)]
-    assert [round(m.timestamp, 5) for m in read_can_log(rec.paths["asc"])] == want
+    want = [base + k * DT for k in range(5)]
+    # 1.5 us: ASC keeps 1 us; a misread millisecond field would be off by >= 5 ms.
+    np.testing.assert_allclose([m.timestamp for m in read_can_log(rec.paths["asc"])], want,
+                               rtol=0, atol=1.5e-6)
     (tmp_path / "can.asc").unlink()
     assert convert.main([str(tmp_path), "--to", "asc"]) == 0
-    assert [round(m.timestamp, 5) for m in read_can_log(tmp_path / "can.asc")] == want
+    np.testing.assert_allclose([m.timestamp for m in read_can_log(tmp_path / "can.asc")], want,
+                               rtol=0, atol=1.5e-6)
 
 
 def test_mf4_is_asam_bus_logging_decoded_by_asammdf_with_the_dbc(tmp_path):
@@ -236,12 +239,16 @@ def test_convert_run_dir(tmp_path, capsys):
     timestamp_s and is_rx; --drop-lockstep removes exactly the BrdctLockstepOnly frames."""
     from tools.analysis import convert
     rec, _, _ = _bench_traffic(tmp_path, formats=("blf",))
-    ref = [(m.arbitration_id, m.is_rx, round(m.timestamp, 5)) for m in read_can_log(rec.paths["blf"])]
+    ref = [(m.arbitration_id, m.is_rx, m.timestamp) for m in read_can_log(rec.paths["blf"])]
     targets = ["asc", "log"] + (["mf4"] if mf4_available() else [])
     for fmt in targets:
         assert convert.main([str(tmp_path), "--to", fmt]) == 0
-        got = [(m.arbitration_id, m.is_rx, round(m.timestamp, 5)) for m in read_can_log(tmp_path / f"can.{fmt}")]
-        assert got == ref, fmt
+        got = [(m.arbitration_id, m.is_rx, m.timestamp) for m in read_can_log(tmp_path / f"can.{fmt}")]
+        assert [g[:2] for g in got] == [r[:2] for r in ref], fmt
+        # ASC and candump logs keep 1 us; comparing rounded values instead failed whenever a
+        # timestamp sat on a rounding boundary (CI, 2026-12-25: .83077 vs .83076).
+        np.testing.assert_allclose([g[2] for g in got], [r[2] for r in ref], rtol=0, atol=1.5e-6,
+                                   err_msg=fmt)
     assert convert.main([str(tmp_path), "--to", "asc", "--drop-lockstep", "--out", str(tmp_path / "x.asc")]) == 0
     assert [m.arbitration_id for m in read_can_log(tmp_path / "x.asc")] == \
         [f[0] for f in ref if f[0] not in (0x10, 0x11)]
