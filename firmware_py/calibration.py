@@ -210,8 +210,11 @@ class ClosedLoopCalibration:
     guard_max_correction_Nm: float
     guard_decay_Nm_per_s: float         # corrections fade at this rate once the condition clears
     mu_adapt_enabled: bool
-    mu_adapt_gain_per_s: float          # first-order approach of the factor to the observation
-    mu_adapt_rate_per_s: float          # |d factor / dt| limit
+    mu_adapt_episode_gain: float        # share of a slip episode's factor error taken at its end
+    mu_adapt_episode_step_max: float    # |factor change| per episode at most
+    mu_adapt_episode_min_s: float       # shorter episodes are dropped [s of observation]
+    mu_adapt_episode_max_s: float       # a longer slip is cut into episodes of this [s]
+    mu_low_fault_fraction: float        # both facings' mu below this x mu_design_min: FAULT_MU_LOW
     mu_adapt_factor_min: float          # bounds of mu_true / mu_model
     mu_adapt_factor_max: float
     mu_adapt_min_slip_rad_s: float      # observe only while slipping at least this fast ...
@@ -470,7 +473,9 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.integer("guard_confirm_ticks", minimum=1, maximum=40),
         s.nonnegative("guard_flare_gain_Nm_per_rad_s"), s.nonnegative("guard_max_correction_Nm"),
         s.positive("guard_decay_Nm_per_s"), _boolean(s, "mu_adapt_enabled"),
-        s.nonnegative("mu_adapt_gain_per_s"), s.nonnegative("mu_adapt_rate_per_s"),
+        s.nonnegative("mu_adapt_episode_gain", maximum=1.0), s.nonnegative("mu_adapt_episode_step_max"),
+        s.positive("mu_adapt_episode_min_s", maximum=1.0), s.positive("mu_adapt_episode_max_s", maximum=10.0),
+        s.positive("mu_low_fault_fraction", maximum=1.0),
         s.positive("mu_adapt_factor_min", maximum=1.0), s.positive("mu_adapt_factor_max", maximum=5.0),
         s.positive("mu_adapt_min_slip_rad_s"), s.positive("mu_adapt_min_torque_Nm"),
         s.nonnegative("lockup_boost_delay_s"), s.nonnegative("lockup_boost_rate_per_s"),

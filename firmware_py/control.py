@@ -127,7 +127,7 @@ class Control:
         self.guard = SlipGuard(cal, strategy.J_ps, tick_s)
         # only the variant's own controllers adapt; act2_mu is the tie-up experiment's model
         self.mu_adapt = MuAdaptation(cal, strategy.J_ps, tick_s, (self.act1,), (self.act2,),
-                                     estimation.pack1, estimation.pack2)
+                                     estimation.pack1, estimation.pack2, estimation.tb_est.w_f)
         self._tb = estimation.tb_est              # its filtered PS acceleration (guard, adaptation)
         self._guard_update = self.guard.update
         self._adapt_update = self.mu_adapt.update

@@ -64,6 +64,8 @@ FAULT_ENC_FORCE1 = 31            # actuator motion implausible: encoder vs motor
 FAULT_ENC_FORCE2 = 32
 FAULT_ACT_SEIZED1 = 33           # unbalanced motor force, encoder standing still
 FAULT_ACT_SEIZED2 = 34
+FAULT_MU_LOW1 = 35               # facing mu below the design range (mu adaptation's slip episodes)
+FAULT_MU_LOW2 = 36
 # warnings (never latched, never drive the phase machine)
 WARN_RX_LOST = 40
 WARN_RX_CRC = 41
@@ -89,6 +91,8 @@ FAULT_NAMES = {FAULT_NONE: "none", FAULT_INPUT_TIMEOUT: "input frames timed out"
                FAULT_ENC_FORCE1: "clutch-1 encoder implausible (current/force)",
                FAULT_ENC_FORCE2: "clutch-2 encoder implausible (current/force)",
                FAULT_ACT_SEIZED1: "clutch-1 actuator seized", FAULT_ACT_SEIZED2: "clutch-2 actuator seized",
+               FAULT_MU_LOW1: "clutch-1 facing mu below the design range",
+               FAULT_MU_LOW2: "clutch-2 facing mu below the design range",
                WARN_RX_LOST: "frames lost", WARN_RX_CRC: "frames with CRC error",
                WARN_RX_SEQUENCE: "frames repeated/out of order", WARN_RX_LATE: "sensor frames late",
                WARN_RX_FLOOD: "unknown frames (babbling node)", WARN_MU_DEVIATION: "mu deviates from model",
@@ -102,6 +106,7 @@ _BIT = {FAULT_INPUT_TIMEOUT: 1, FAULT_PHASE_TIMEOUT: 1, FAULT_FORCE1: 2, FAULT_F
         FAULT_ACT_STALL1: 1024, FAULT_ACT_SLOW1: 1024, FAULT_ACT_STALL2: 2048, FAULT_ACT_SLOW2: 2048,
         FAULT_SPEED_DROPOUT: 4096, FAULT_ENC_FORCE1: 256, FAULT_ENC_FORCE2: 512,
         FAULT_ACT_SEIZED1: 1024, FAULT_ACT_SEIZED2: 2048,
+        FAULT_MU_LOW1: 1, FAULT_MU_LOW2: 1,     # with the phase time-out: the shift cannot be made
         WARN_RX_LOST: 8192, WARN_RX_CRC: 8192, WARN_RX_SEQUENCE: 8192, WARN_RX_LATE: 8192,
         WARN_RX_FLOOD: 8192, WARN_MU_DEVIATION: 16384, WARN_SPRING_MODEL: 16384,
         WARN_TOUCH_POINT: 32768}
@@ -338,6 +343,12 @@ class FaultMonitor:
             self._cond(FAULT_ENC_FORCE1 + k, encoder_bad, encoder_ticks)
         if seized or cnt[FAULT_ACT_SEIZED1 + k]:
             self._cond(FAULT_ACT_SEIZED1 + k, seized, 1)
+
+    def check_mu_low(self, k: int, low: bool) -> None:
+        """Clutch k's facing mu below the design range (MuAdaptation.mu_low1/2: already over
+        consecutive slip episodes, so no further debounce)."""
+        if low or self._cnt[FAULT_MU_LOW1 + k]:
+            self._cond(FAULT_MU_LOW1 + k, low, 1)
 
     def check_speeds(self, sensors_valid: bool, w_ps: float, w_c1: float, w_c2: float,
                      driving: bool = False) -> None:

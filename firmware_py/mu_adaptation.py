@@ -18,17 +18,52 @@ least ``mu_adapt_min_torque_Nm``):
 
 - BR-DCT: eq 14 (mu = T_eq15 / (R_c N)), measured from actuator position and force, no mu model;
 - conventional: the power-source torque balance (eq 17) while the other clutch is confirmed
-  open: |T_c| = |T_ps,cmd - J_ps dw_ps/dt| (the off-going torque estimator's filtered
-  acceleration), mu_obs = |T_c| / (R_c N(theta)). The PMSM lag (2 ms) and the filter delay
-  (~8 ms) bias single ticks; the low gain averages them over the slip phase.
+  open: T_c = T_ps,cmd - J_ps dw_ps/dt, mu_obs = |T_c| / (R_c N). The acceleration is the off-going
+  torque estimator's, low-passed (first order, ~8 ms); T_ps,cmd and the clamp force N go through
+  the same filter here, so that the three have the same delay: eq 17 and T_c = mu R_c N are
+  linear in them, so the filtered quantities obey them too, F[T_c] = F[T_ps] - J_ps F[dw/dt] =
+  mu R_c F[N] at constant mu. Mixing the unfiltered command and force with the filtered
+  acceleration, as this did before, read mu 0.20-0.26 for a 0.49 facing in the start-up
+  lock-up and 0.1-1.24 for a 0.5 facing in an inertia phase (conventional, mu x 1.31): the
+  factors went the wrong way or nowhere. An observation is taken only once the clutch has
+  slipped alone for ``_SETTLE_TAUS`` filter time constants, so that nothing from before (the
+  other clutch still closing, the slip of the other sign) is left in the filters. What is left
+  is the power source's own torque lag behind its command, which the firmware does not know;
+  the low gain averages it over the slip phase.
 
-Update per valid tick: dk = gain dt (mu_obs / mu_model - k), |dk| <= rate dt, k clamped to
-[factor_min, factor_max]. The factor is logged every tick (firmware_signals.csv mu_factor1/2).
+Update per slip episode. An episode is a run of consecutive observable ticks of one clutch; it
+yields one observation of the factor, the clamp-weighted ratio
+k_obs = sum(mu_obs N) / sum(mu_model N) (= the torque it carried over the torque the model
+gives). When the episode ends (the tick it stops being observable) and it lasted at least
+``mu_adapt_episode_min_s``, dk = episode_gain (k_obs - k), |dk| <= ``mu_adapt_episode_step_max``,
+k clamped to [factor_min, factor_max]; shorter episodes are dropped, and so is an episode cut
+by invalid sensors or the robust controller switching off. A long slip phase is cut into
+episodes of ``mu_adapt_episode_max_s``, so that its own models improve while it lasts (the
+power-on down-shift's off-going clutch slips for ~0.5 s; with its factor fixed for the whole
+phase a facing 1.7x above its model kept the PS from reaching synchronism: inertia-phase
+time-out, 25 cells of the fine conventional down-shift grid). A short slip teaches as much as
+a long one: a conventional start-up lock-up or up-shift inertia phase gives ~2-25 ms of settled
+observation, which a per-tick law with a 0.25 s time constant (the first form of this) turned
+into a 0.2 % change per shift. The factor is logged every tick (firmware_signals.csv
+mu_factor1/2), the episodes are counted.
 
 Persistence. ``save(path)`` writes the factors as JSON (schema ``brdct-mu-adaptation/1``, the
 variant, both factors, the slip time observed); ``load(path)`` validates schema, variant and
 bounds. Anything wrong (missing file excepted: a new TCU starts from the calibration) falls
 back to k = 1, records why in ``load_error``, and the firmware starts anyway.
+
+Below the design range. The episode's observed mu itself, sum(mu_obs N) / sum(N), is an absolute
+measurement (no model in it). A slip phase (consecutive episodes of one clutch) is judged by its
+first episode. When the latest slip phase of *both* clutches observed mu below
+``mu_low_fault_fraction`` x mu_design_min, ``mu_low1/2`` (the clutch judged last) is set and the
+fault monitor latches FAULT_MU_LOW1/2: the safe state, with the reason named, instead of
+shifting a pack whose facings are both outside the range the calibration was designed for (the
+envelope's mu x 0.1-0.25 cells: both facings at the plant's floor, mu 0.15, half the design
+minimum). One facing alone is not enough: a disk that fades in one engagement (the fault
+campaign's hot disk, mu ~0.15 at +450 K on one clutch) is carried with more clamp (issue 11
+sec 4: adapt before giving up). Before, facings at the floor ended in a lock-up time-out when the
+clamp ran out (BR-DCT), or completed (conventional down-shift; and the BR-DCT too once the
+adaptation learned).
 
 ``update`` is allocation-free.
 """
@@ -43,17 +78,33 @@ from .calibration import FirmwareCalibration
 
 SCHEMA = "brdct-mu-adaptation/1"
 
+# conventional balance observation: slip alone this many filter time constants first (3: 5 % of
+# what was in the filters is left)
+_SETTLE_TAUS = 3.0
+
 
 class MuAdaptation:
     """Per-clutch factor mu_true / mu_model, learned in slip phases; see the module docstring."""
 
     def __init__(self, cal: FirmwareCalibration, J_ps_kgm2: float, tick_s: float,
-                 controllers1: tuple, controllers2: tuple, pack1, pack2):
+                 controllers1: tuple, controllers2: tuple, pack1, pack2, accel_filter_w_rad_s: float):
         c = cal.closed_loop
         self.variant = cal.variant
         self.enabled = c.enabled and c.mu_adapt_enabled
-        self.gain_dt = c.mu_adapt_gain_per_s * tick_s
-        self.rate_dt = c.mu_adapt_rate_per_s * tick_s
+        self.episode_gain = c.mu_adapt_episode_gain
+        self.episode_step = c.mu_adapt_episode_step_max
+        self.episode_min_ticks = max(1, int(math.ceil(c.mu_adapt_episode_min_s / tick_s - 1e-9)))
+        # below the design range: the episode's observed mu itself (absolute, independent of any
+        # model error) under this in the latest slip phase of both clutches (module docstring)
+        self.mu_low_limit = c.mu_low_fault_fraction * cal.friction_model.mu_design_min
+        self.last_low1 = False                 # the latest judged slip phase of each clutch was low
+        self.last_low2 = False
+        self._phase_judged1 = False            # this slip phase of clutch 1 was counted already
+        self._phase_judged2 = False
+        self.mu_low1 = False                   # FAULT_MU_LOW condition of each clutch
+        self.mu_low2 = False
+        self.episode_max_ticks = max(self.episode_min_ticks,
+                                     int(math.ceil(c.mu_adapt_episode_max_s / tick_s - 1e-9)))
         self.k_min = c.mu_adapt_factor_min
         self.k_max = c.mu_adapt_factor_max
         self.min_slip = c.mu_adapt_min_slip_rad_s
@@ -68,12 +119,35 @@ class MuAdaptation:
         self.ctrls2 = tuple(controllers2)
         self.pack1 = pack1
         self.pack2 = pack2
+        # the filter of the PS acceleration (offgoing_torque_estimator), applied here to the PS
+        # torque command and the clamp forces (conventional balance observation)
+        k = accel_filter_w_rad_s * tick_s
+        self.filter_k = k if k < 1.0 else 1.0
+        self.settle_ticks = int(math.ceil(_SETTLE_TAUS / (accel_filter_w_rad_s * tick_s)))
+        self.T_ps_f = 0.0                      # filtered PS torque command [Nm]
+        self.N1_f = 0.0                        # filtered clamp forces [N]
+        self.N2_f = 0.0
+        self.alone1 = 0                        # ticks clutch 1 has slipped alone
+        self.alone2 = 0
+        self._primed = False
         self.k1 = 1.0
         self.k2 = 1.0
         self.mu_obs1 = 0.0                     # last observation (0: none this tick)
         self.mu_obs2 = 0.0
         self.observed_s1 = 0.0                 # slip time observed since start-up [s]
         self.observed_s2 = 0.0
+        self.episodes1 = 0                     # episodes that updated the factor since start-up
+        self.episodes2 = 0
+        self.k_obs1 = 0.0                      # the last such episode's observation (0: none yet)
+        self.k_obs2 = 0.0
+        self._sum_obs1 = 0.0                   # the open episode: sum(mu_obs N), sum(mu_model N), sum(N), ticks
+        self._sum_mdl1 = 0.0
+        self._sum_w1 = 0.0
+        self._n1 = 0
+        self._sum_obs2 = 0.0
+        self._sum_mdl2 = 0.0
+        self._sum_w2 = 0.0
+        self._n2 = 0
         self.active = False                    # in effect this tick (off in the tie-up experiment)
         self.load_error = ""                   # why the adaptation file was not used ("" = used or absent)
         self.loaded_from = ""
@@ -86,6 +160,11 @@ class MuAdaptation:
         self.mu_obs1 = 0.0
         self.mu_obs2 = 0.0
         if not self.active or not st.sensors_valid:
+            self._primed = False
+            self.alone1 = 0
+            self.alone2 = 0
+            self._n1 = 0                        # an episode cut here is dropped, not learned
+            self._n2 = 0
             return
         pin = st.pin
         w_ps = pin.w_ps
@@ -93,23 +172,97 @@ class MuAdaptation:
         s2 = w_ps - pin.w_c2
         c1 = self.ctrls1[0]
         c2 = self.ctrls2[0]
+        n1 = c1.observer.N
+        n2 = c2.observer.N
         if self.mu_free:
             mu1 = self._observe_eq14(s1, st.T1_mufree, st.mu1, c1)
             mu2 = self._observe_eq14(s2, st.T2_mufree, st.mu2, c2)
+            w1 = n1
+            w2 = n2
         else:
-            t_bal = st.T_ps_cmd - self.J_ps * a_ps       # eq 17: the slipping clutch's torque
-            mu1 = self._observe_balance(s1, t_bal, c1, pin.clutch2_open and not pin.clutch1_open)
-            mu2 = self._observe_balance(s2, t_bal, c2, pin.clutch1_open and not pin.clutch2_open)
+            if self._primed:
+                k = self.filter_k
+                self.T_ps_f += (st.T_ps_cmd - self.T_ps_f) * k
+                self.N1_f += (n1 - self.N1_f) * k
+                self.N2_f += (n2 - self.N2_f) * k
+            else:
+                self.T_ps_f = st.T_ps_cmd
+                self.N1_f = n1
+                self.N2_f = n2
+                self._primed = True
+            t_bal = self.T_ps_f - self.J_ps * a_ps      # eq 17, filtered: the slipping clutch's torque
+            ms = self.min_slip
+            if pin.clutch2_open and not pin.clutch1_open and (s1 >= ms or s1 <= -ms):
+                self.alone1 += 1
+            else:
+                self.alone1 = 0
+            if pin.clutch1_open and not pin.clutch2_open and (s2 >= ms or s2 <= -ms):
+                self.alone2 += 1
+            else:
+                self.alone2 = 0
+            w1 = self.N1_f
+            w2 = self.N2_f
+            mu1 = self._observe_balance(s1, t_bal, w1, self.alone1 >= self.settle_ticks)
+            mu2 = self._observe_balance(s2, t_bal, w2, self.alone2 >= self.settle_ticks)
         if mu1 > 0.0:
             self.mu_obs1 = mu1
-            self.k1 = self._step(self.k1, mu1 / c1.model_mu())
+            self._sum_obs1 += mu1 * w1
+            self._sum_mdl1 += c1.model_mu() * w1
+            self._sum_w1 += w1
+            self._n1 += 1
             self.observed_s1 += self.dt
-            self._apply(self.ctrls1, self.pack1, self.k1)
+            if self._n1 >= self.episode_max_ticks:
+                self._close1()
+        elif self._n1:
+            self._close1()
+            self._phase_judged1 = False         # the slip phase ended
         if mu2 > 0.0:
             self.mu_obs2 = mu2
-            self.k2 = self._step(self.k2, mu2 / c2.model_mu())
+            self._sum_obs2 += mu2 * w2
+            self._sum_mdl2 += c2.model_mu() * w2
+            self._sum_w2 += w2
+            self._n2 += 1
             self.observed_s2 += self.dt
+            if self._n2 >= self.episode_max_ticks:
+                self._close2()
+        elif self._n2:
+            self._close2()
+            self._phase_judged2 = False         # the slip phase ended
+
+    def _close1(self) -> None:
+        """End of a clutch-1 episode: its observation updates k1 if it lasted long enough."""
+        if self._n1 >= self.episode_min_ticks and self._sum_mdl1 > 0.0:
+            k_obs = self._sum_obs1 / self._sum_mdl1
+            self.k_obs1 = k_obs
+            self.k1 = self._step(self.k1, k_obs)
+            self.episodes1 += 1
+            self._apply(self.ctrls1, self.pack1, self.k1)
+            if not self._phase_judged1:       # a slip phase is judged by its first episode
+                self._phase_judged1 = True
+                self.last_low1 = self._sum_obs1 < self.mu_low_limit * self._sum_w1
+                if self.last_low1 and self.last_low2:
+                    self.mu_low1 = True
+        self._sum_obs1 = 0.0
+        self._sum_mdl1 = 0.0
+        self._sum_w1 = 0.0
+        self._n1 = 0
+
+    def _close2(self) -> None:
+        if self._n2 >= self.episode_min_ticks and self._sum_mdl2 > 0.0:
+            k_obs = self._sum_obs2 / self._sum_mdl2
+            self.k_obs2 = k_obs
+            self.k2 = self._step(self.k2, k_obs)
+            self.episodes2 += 1
             self._apply(self.ctrls2, self.pack2, self.k2)
+            if not self._phase_judged2:       # a slip phase is judged by its first episode
+                self._phase_judged2 = True
+                self.last_low2 = self._sum_obs2 < self.mu_low_limit * self._sum_w2
+                if self.last_low2 and self.last_low1:
+                    self.mu_low2 = True
+        self._sum_obs2 = 0.0
+        self._sum_mdl2 = 0.0
+        self._sum_w2 = 0.0
+        self._n2 = 0
 
     def _observe_eq14(self, slip: float, t_eq15: float, mu_eq14: float, ctrl) -> float:
         """Eq 14 while slipping and loaded; 0 when not observable."""
@@ -119,19 +272,20 @@ class MuAdaptation:
             return 0.0
         return mu_eq14 if mu_eq14 >= 0.0 else -mu_eq14
 
-    def _observe_balance(self, slip: float, t_bal: float, ctrl, alone: bool) -> float:
-        """PS torque balance (eq 17) while this clutch slips alone; 0 when not observable."""
-        if not alone or -self.min_slip < slip < self.min_slip:
+    def _observe_balance(self, slip: float, t_bal: float, n: float, settled: bool) -> float:
+        """Filtered PS torque balance (eq 17) over the filtered clamp force ``n`` [N] once this
+        clutch has slipped alone long enough (``settled``); 0 when not observable."""
+        if not settled:
             return 0.0
         t = t_bal if slip > 0.0 else -t_bal          # the torque a slip in that direction carries
-        n = ctrl.observer.N
         if t < self.min_torque or n < self.n_min:
             return 0.0
         return t / (self.R_c * n)
 
     def _step(self, k: float, k_obs: float) -> float:
-        dk = self.gain_dt * (k_obs - k)
-        r = self.rate_dt
+        """One episode's update of a factor k toward its observation k_obs (module docstring)."""
+        dk = self.episode_gain * (k_obs - k)
+        r = self.episode_step
         if dk > r:
             dk = r
         elif dk < -r:

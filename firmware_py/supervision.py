@@ -46,6 +46,7 @@ class Supervision:
         self._pm_step = self.pm.step
         self._obs1 = estimation.obs1
         self._obs2 = estimation.obs2
+        self._mu_adapt = control.mu_adapt   # its below-the-design-range flags (FAULT_MU_LOW)
 
     def update(self, st: TickState) -> None:
         ctl = self.control
@@ -72,6 +73,9 @@ class Supervision:
         self._plaus_update(1, self._obs2, a2, ok, st.commanding, st.f2_meas)
         f.check_actuator_plausibility(0, pl.encoder_bad[0], pl.seized[0], pl.encoder_ticks)
         f.check_actuator_plausibility(1, pl.encoder_bad[1], pl.seized[1], pl.encoder_ticks)
+        ad = self._mu_adapt
+        f.check_mu_low(0, ad.mu_low1)
+        f.check_mu_low(1, ad.mu_low2)
         T_ps = st.T_ps_cmd
         f.check_speeds(ok, pin.w_ps, pin.w_c1, pin.w_c2, T_ps > 5.0 or T_ps < -5.0)
         if self.tpa.adapted:

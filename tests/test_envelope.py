@@ -27,21 +27,23 @@ def test_cells_inside_and_outside_the_envelope(tmp_path):
     # the hot disk reached the plant: the on-coming facing's mu at the shift start is below
     # the cold one's (mu fades with temperature)
     assert 0.2 < ok["mu_phys_shift_start"] < 0.4
-    # far below the design range (bench mu scaled by 0.2, mu ~0.07): the standstill launch of the
-    # BR-DCT cannot lock up even with the lock-up's extra clamp, and the phase machine aborts to
-    # FAULT_SAFE with a code. (The cell used before, conventional +0.4 over a 0.7-scaled facing,
-    # completes since the robust controller adapts mu and adds lock-up clamp.)
+    # far below the design range (bench mu scaled by 0.2: the facing's mu is ~0.15, half the
+    # design minimum): the start-up lock-up's and the up-shift's slip phases observe it, and the
+    # firmware enters FAULT_SAFE naming it (FAULT_MU_LOW2). (Before the mu adaptation
+    # learned, this cell ended in a lock-up time-out, code 2; with the learning and no check it
+    # completed by clamping harder.)
     bad = _cell("upshift-validation", "brdct", 0.0, 0.2, 40.0)
     assert not bad["completed"] and bad["fault_safe"]
-    assert bad["fault_name"] == "FAULT_PHASE_TIMEOUT" and bad["fault_code"] == 2
-    assert bad["abort_reason"] == "LOCKUP_TIMEOUT"
+    # the second slip phase in a row with the low mu names it: the up-shift's on-coming clutch 2
+    assert bad["fault_name"] == "FAULT_MU_LOW2" and bad["fault_code"] == 36
+    assert bad["abort_reason"] == "FAULT_CODE"
     rows = [ok, bad]
     text = format_table(rows)
-    assert "FS 2" in text and "FAULT_PHASE_TIMEOUT" in text and "LOCKUP_TIMEOUT" in text
+    assert "FS 36" in text and "FAULT_MU_LOW2" in text and "FAULT_CODE" in text
     paths = write_outputs(tmp_path, {"grid": "test"}, rows)
     with open(paths["csv"]) as f:
         got = list(csv.DictReader(f))
-    assert [r["completed"] for r in got] == ["True", "False"] and got[1]["fault_name"] == "FAULT_PHASE_TIMEOUT"
+    assert [r["completed"] for r in got] == ["True", "False"] and got[1]["fault_name"] == "FAULT_MU_LOW2"
     assert len(json.loads(paths["json"].read_text())["rows"]) == 2
     for key in ("png_160", "png_40"):
         assert paths[key].stat().st_size > 10_000
@@ -51,7 +53,9 @@ def test_cells_inside_and_outside_the_envelope(tmp_path):
                                         (["--mu-model-error", "0.2,1.1"], "--mu-model-error"),
                                         (["--disk-temp-c", "x"], "--disk-temp-c"),
                                         (["--scenarios", "tieup"], "--scenarios"),
-                                        (["--jobs", "0"], "--jobs")])
+                                        (["--jobs", "0"], "--jobs"),
+                                        (["--learned-shifts", "-1"], "--learned-shifts"),
+                                        (["--learned-shifts", "two"], "--learned-shifts")])
 def test_bad_grid_values_give_one_line_and_exit_2(argv, word, capsys, tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(argv + ["--out", str(tmp_path / "o")])
@@ -66,3 +70,18 @@ def test_envelope_is_reached_through_brdct(capsys, tmp_path):
         brdct_main(["envelope", "--jobs", "0", "--out", str(tmp_path / "o")])
     assert exc.value.code == 2
     assert "brdct envelope: " in capsys.readouterr().err
+
+
+def test_learned_shifts_measure_the_run_after_the_learning_runs():
+    """--learned-shifts 1 on a conventional cell with a 1.31-scaled facing (mu 0.5 against the
+    model's ~0.38): the measured run starts from the factors the learning run ended with (both
+    moved above 1 toward the bench's higher mu), and the row says so; a fresh cell starts at 1."""
+    task = {"scenario": "upshift-validation", "variant": "conventional", "mu_model_error": 0.0,
+            "mu_scale": 1.31, "disk_temp_c": 40.0}
+    fresh = run_cell(dict(task))
+    learned = run_cell(dict(task, learned_shifts=1))
+    assert fresh["completed"] and learned["completed"], (fresh["reason"], learned["reason"])
+    assert fresh["learned_shifts"] == 0 and fresh["mu_factor_start"] == [1.0, 1.0]
+    assert learned["learned_shifts"] == 1
+    k1, k2 = learned["mu_factor_start"]
+    assert 1.05 < k1 < 1.6 and 1.05 < k2 < 1.6, learned["mu_factor_start"]

@@ -112,20 +112,22 @@ def test_brdct_downshift_at_the_top_of_the_design_range_completes(case):
     _check_inside(case)
 
 
-def test_conventional_downshift_at_the_bench_mu_floor_completes():
+def test_conventional_downshift_at_the_bench_mu_floor_reaches_the_safe_state_naming_mu():
     """Found by the big profile as a "far below the envelope" draw (mu scale 0.11, 156 degC,
-    MuModelError -0.19) that completed instead of reaching FAULT_SAFE. Completing is right: the
-    bench clamps the facing mu at its physical floor (params/bench_conventional.toml mu_min =
-    0.15, a charred facing), so the scale puts the facing at 0.15, not at 0.04, the mu of the
-    hot-disk launch that the robust controller (mu adaptation, the lock-up's extra clamp) is made
-    to carry. The shift must then complete like one inside the envelope: no FAULT_SAFE (every
-    phase within its time limit), and below the 18 m/s^3 comfort limit of the envelope."""
+    MuModelError -0.19) that completed instead of reaching FAULT_SAFE: the bench clamps the
+    facing mu at its physical floor (params/bench_conventional.toml mu_min = 0.15, a charred
+    facing), so the scale puts both facings at 0.15, half the design minimum. This test said
+    then that completing was right, like the hot-disk launch the robust controller carries. Since
+    the mu adaptation observes the facings (2026-12-25) the firmware tells the two apart: one
+    faded disk is carried with more clamp (the campaign's hot_disk rows), both facings below
+    0.8 x mu_design_min in their latest slip phases is a pack outside its design, and the
+    firmware enters FAULT_SAFE naming it (FAULT_MU_LOW1/2), as issue 11 asks outside the range."""
     from plant_sim.params import load_variant
     mu_floor = load_variant("conventional").friction.mu_min
     row = _run("downshift", "conventional", -0.19, 0.11, 156.0)
     assert row["mu_phys_shift_start"] == pytest.approx(mu_floor)     # the floor, not 0.11 x 0.36
-    assert row["completed"] and not row["fault_safe"], (row["reason"], row["fault_name"])
-    assert row["max_jerk_m_per_s3"] < 18.0
+    assert not row["completed"] and row["fault_safe"], row["reason"]
+    assert row["fault_name"] in ("FAULT_MU_LOW1", "FAULT_MU_LOW2"), (row["fault_name"], row["reason"])
 
 
 #: the big profiles are 22 full bench runs: opt-in (BRDCT_BIG_PROPERTIES=1), not in the default suite

@@ -9,8 +9,9 @@ where the facing cannot close the slip with the HOLD clamp, both variants, in-pr
   conventional up-shift's torque phase and the slip guard saw tie-ups (test_slip_guard.py);
 - the hot-disk launch (+450 K on the clutch-1 facing, the fault campaign's ``hot_disk`` row, mu
   ~0.15 where the clamp assumes 0.3), which the clamp was made for, still locks up within the
-  LOCKUP limit with a factor above 1, and the same run with the clamp switched off ends in
-  FAULT_SAFE with LOCKUP_TIMEOUT (code 2): the clamp is what saves it.
+  LOCKUP limit with a factor above 1 (or the mu adaptation's lower mu_hold), and the same run
+  with both switched off ends in FAULT_SAFE with LOCKUP_TIMEOUT (code 2): the clamp is what
+  saves it.
 
 "Switched off" is the calibration's bound: ``lockup_boost_max`` 1 on the running firmware.
 """
@@ -69,7 +70,9 @@ def test_nominal_standstill_lockup_is_the_same_as_without_the_extra_clamp(varian
 
 def _hot_disk_lockup(variant: str, clamp: bool):
     """The campaign's hot_disk row at launch, up to the end of the standstill LOCKUP: (final phase,
-    LOCKUP duration [s], factor at the end, fault code, abort reason)."""
+    LOCKUP duration [s], factor at the end, fault code, abort reason). ``clamp`` False switches
+    off both ways to more clamp at low mu: the lock-up's growing factor and the mu adaptation
+    (which lowers mu_hold once a slip episode saw the low mu)."""
     bench = InProcessBench("upshift-validation", variant=variant)
     ev = FaultEvent("hot_disk", trigger="launch", delay_s=0.03, duration_s=math.inf, clutch=1, value=math.nan)
     sc = campaign_scenario([ev])
@@ -79,6 +82,7 @@ def _hot_disk_lockup(variant: str, clamp: bool):
     ctl = bench.app.control
     if not clamp:
         ctl._boost_max = 1.0
+        ctl.mu_adapt.enabled = False
     st = bench.app.state
     t_lockup = 0.0
     seen_lockup = False
@@ -103,12 +107,35 @@ def _hot_disk_lockup(variant: str, clamp: bool):
 def test_hot_disk_launch_locks_up_with_the_extra_clamp_and_times_out_without(variant):
     ph, t_lock, b_end, code, _ = _hot_disk_lockup(variant, clamp=True)
     assert ph == PH_ENGAGED, (Phase(ph).name, code)
-    assert b_end > 1.2                             # the clamp acted
+    # the clamp acted: the factor grew, or the adaptation had already lowered mu_hold (the
+    # BR-DCT's episodes see the faded facing within the lock-up and lock it before the factor's delay)
+    assert b_end > 1.2 or _hot_disk_mu_factor1(variant) < 0.9
     ph_off, t_off, b_off, code_off, abort_off = _hot_disk_lockup(variant, clamp=False)
     assert b_off == 1.0
     assert ph_off == PH_FAULT and code_off == FAULT_PHASE_TIMEOUT
     assert AbortReason(abort_off) == AbortReason.LOCKUP_TIMEOUT
     assert t_lock < t_off                          # locked before the limit that ended the other run
+
+
+def _hot_disk_mu_factor1(variant: str) -> float:
+    """Clutch 1's mu factor at the end of the hot-disk LOCKUP (both clamp ways on)."""
+    bench = InProcessBench("upshift-validation", variant=variant)
+    ev = FaultEvent("hot_disk", trigger="launch", delay_s=0.03, duration_s=math.inf, clutch=1, value=math.nan)
+    sc = campaign_scenario([ev])
+    bench.plant.scenario = sc
+    bench.plant.fault_schedule = sc.fault_schedule
+    bench.plant.start()
+    st = bench.app.state
+    seen = False
+    try:
+        while bench.step() and bench.plant.bench.t < 1.0:
+            if st.pout.phase == PH_LOCKUP:
+                seen = True
+            elif seen:
+                break
+        return bench.app.control.mu_adapt.k1
+    finally:
+        bench.close()
 
 
 def test_the_growing_clamp_factor_is_allocation_free():

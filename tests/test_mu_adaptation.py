@@ -21,25 +21,103 @@ def _app(variant="conventional"):
     return bench, bench.app
 
 
-def test_step_is_rate_limited_and_bounded():
-    """One tick moves the factor by at most rate * dt; far observations end at the bounds."""
+def test_episode_step_is_limited_and_bounded():
+    """One episode moves the factor by episode_gain of its error, at most episode_step_max;
+    repeated far observations end at the bounds."""
     bench, app = _app()
     try:
         ad = app.control.mu_adapt
         c = app.cal.closed_loop
-        k = ad._step(1.0, 10.0)
-        assert k - 1.0 == pytest.approx(c.mu_adapt_rate_per_s * DT)
+        assert ad._step(1.0, 10.0) - 1.0 == pytest.approx(c.mu_adapt_episode_step_max)
+        assert ad._step(1.0, 0.01) - 1.0 == pytest.approx(-c.mu_adapt_episode_step_max)
         k = 1.0
-        for _ in range(int(10.0 / DT)):
+        for _ in range(40):
             k = ad._step(k, 10.0)
         assert k == c.mu_adapt_factor_max
-        for _ in range(int(10.0 / DT)):
+        for _ in range(40):
             k = ad._step(k, 0.01)
         assert k == c.mu_adapt_factor_min
-        # small errors: first order, gain * dt of the difference
-        assert ad._step(1.0, 1.001) - 1.0 == pytest.approx(c.mu_adapt_gain_per_s * DT * 0.001)
+        # small errors: the episode gain's share of the difference
+        assert ad._step(1.0, 1.01) - 1.0 == pytest.approx(c.mu_adapt_episode_gain * 0.01)
     finally:
         bench.close()
+
+
+def _true_factor(bench, clutch):
+    """mu the bench's facing has at its present state over the firmware's model mu (test side:
+    the firmware never sees the first)."""
+    p = bench.plant.bench
+    fr, temp, n = (p.friction1, p.temp1, p.N1) if clutch == 1 else (p.friction2, p.temp2, p.N2)
+    ctrl = bench.app.control.act1 if clutch == 1 else bench.app.control.act2
+    return fr.kinetic(10.0, temp, n) / ctrl.model_mu()
+
+
+def test_conventional_balance_observation_reads_the_bench_mu():
+    """Conventional pack, bench mu x 1.31 (mu 0.5), no model error: the first slip episode of
+    each clutch (clutch 1 in the start-up lock-up, clutch 2 in the up-shift's inertia phase)
+    observes a factor within 12 % of the bench's mu over the model's. With the PS command and
+    the clamp force unfiltered beside the filtered acceleration (the first form) single ticks read
+    0.53-0.69 (clutch 1) and 0.3-3.3 (clutch 2) for a true ~1.3: the factors went the wrong way or nowhere. The factor changes only when an
+    episode ends, never inside one."""
+    bench = InProcessBench("upshift-validation", variant="conventional", mu_physical_scale=1.31,
+                           disk_temp_c=40.0)
+    try:
+        ad = bench.app.control.mu_adapt
+        seen = {1: None, 2: None}
+        truth = {1: None, 2: None}
+        k_prev = (ad.k1, ad.k2)
+        while bench.step():
+            for c, n_open, eps, k_obs in ((1, ad._n1, ad.episodes1, ad.k_obs1), (2, ad._n2, ad.episodes2, ad.k_obs2)):
+                if n_open and truth[c] is None:
+                    truth[c] = _true_factor(bench, c)
+                if eps == 1 and seen[c] is None:
+                    seen[c] = k_obs
+            k_now = (ad.k1, ad.k2)
+            for c in (0, 1):
+                if k_now[c] != k_prev[c]:           # a change: only on an episode's last tick
+                    assert (ad._n1, ad._n2)[c] == 0
+            k_prev = k_now
+        summary = bench.plant.finish(bench.tick, None, 0.0)
+    finally:
+        bench.close()
+    assert summary["success"], summary["reason"]
+    for c in (1, 2):
+        assert seen[c] is not None and truth[c] is not None, (c, seen, truth)
+        assert seen[c] == pytest.approx(truth[c], rel=0.12), (c, seen[c], truth[c])
+
+
+def test_repeated_shifts_learn_the_facings():
+    """A TCU that keeps its adaptation across runs (the adaptation file): conventional pack, bench
+    mu x 1.31, three up-shifts in a row. After the second run both factors are within 15 % of the
+    bench's mu over the model's at the first observation (the facing's mu moves with slip speed and
+    temperature within a slip phase; clutch 2 is at 1.17 for 1.31 there, clutch 1 at 1.26), and
+    stay bounded; the third shift completes. Before the delay-matched observation and the
+    episode law they were 0.99 / 1.01 after two runs."""
+    doc = None
+    truth = {}
+    for run in range(3):
+        bench = InProcessBench("upshift-validation", variant="conventional", mu_physical_scale=1.31,
+                               disk_temp_c=40.0)
+        try:
+            ad = bench.app.control.mu_adapt
+            if doc is not None:
+                ad.load_document(doc, f"run {run}")
+            if run == 2:
+                assert ad.k1 == pytest.approx(truth[1], rel=0.15), (ad.k1, truth)
+                assert ad.k2 == pytest.approx(truth[2], rel=0.15), (ad.k2, truth)
+            while bench.step():
+                # the truth where the firmware observes: at the first tick of each clutch's episode
+                for c, n_open in ((1, ad._n1), (2, ad._n2)):
+                    if n_open and c not in truth:
+                        truth[c] = _true_factor(bench, c)
+            summary = bench.plant.finish(bench.tick, None, 0.0)
+            doc = ad.document()
+        finally:
+            bench.close()
+        assert summary["success"], (run, summary["reason"])
+        c = bench.app.cal.closed_loop
+        assert c.mu_adapt_factor_min <= ad.k1 <= c.mu_adapt_factor_max
+        assert c.mu_adapt_factor_min <= ad.k2 <= c.mu_adapt_factor_max
 
 
 @pytest.mark.parametrize("variant, err", [("conventional", 0.4), ("conventional", -0.4), ("brdct", 0.4)])
@@ -52,17 +130,23 @@ def test_adaptation_learns_the_model_error_in_the_slip_phases(variant, err):
     sc = UpThenDown("up-down", 3, 12.0, settle_after_s=0.3, mu_model_error=err)
     bench.plant.scenario = sc
     sc.start(bench.plant.bench)
+    ad = bench.app.control.mu_adapt
+    truth = []
     try:
         while bench.step():
-            pass
+            if ad._n2 == 1:                       # first tick of a clutch-2 episode
+                truth.append(_true_factor(bench, 2))
         summary = bench.plant.finish(bench.tick, None, 0.0)
     finally:
         bench.close()
     assert summary["success"], summary["reason"]
-    ad = bench.app.control.mu_adapt
-    assert ad.observed_s2 > 0.05                       # it did observe slip
-    target = 1.0 / (1.0 + err)
-    # rate limited (mu_adapt_rate_per_s) over < 1 s of slip: at least a third of the way, not past it
+    assert ad.episodes2 >= 2 and ad.observed_s2 > 0.01, (ad.episodes2, ad.observed_s2)   # it did observe slip
+    # the bench's mu over the model's where clutch 2 was observed (~1/(1+err): the bench mu is
+    # ~1.0 x the calibration's model at 80 degC)
+    target = sum(truth) / len(truth)
+    assert target == pytest.approx(1.0 / (1.0 + err), rel=0.15)
+    # a few episodes (start-up lock-up, both inertia phases), each taking episode_gain of its
+    # error, at most episode_step_max: at least a third of the way, not past it
     frac = (ad.k2 - 1.0) / (target - 1.0)
     assert 0.33 < frac < 1.15, (ad.k2, target, ad.observed_s2)
     assert bench.app.control.act2.mu_factor == ad.k2

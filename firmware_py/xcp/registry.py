@@ -109,8 +109,8 @@ _CHARACTERISTICS = (
                    "inner force loop gain of every clutch actuator controller (motor force per N of error)"),
     Characteristic("guard_flare_gain", "closed_loop", "guard_flare_gain_Nm_per_rad_s", "Nm/(rad/s)", 0.0, 20.0,
                    "slip guard: on-coming torque added per rad/s of flare"),
-    Characteristic("mu_adapt_gain", "closed_loop", "mu_adapt_gain_per_s", "1/s", 0.0, 50.0,
-                   "mu adaptation: first-order approach rate of the factor to the observation"),
+    Characteristic("mu_adapt_gain", "closed_loop", "mu_adapt_episode_gain", "-", 0.0, 1.0,
+                   "mu adaptation: share of a slip episode's factor error taken at its end"),
 )
 
 

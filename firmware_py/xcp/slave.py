@@ -398,7 +398,7 @@ class XcpSlave:
             elif c.name == "guard_flare_gain":
                 stores.append((ctl.guard, "gain", value))
             elif c.name == "mu_adapt_gain":
-                stores.append((ctl.mu_adapt, "gain_dt", value * app.dt))
+                stores.append((ctl.mu_adapt, "episode_gain", value))
             self.swap_log.append({"name": c.name, "value": value, "written_tick": self._tick_no})
         self._pending = []
         stores = tuple(stores)

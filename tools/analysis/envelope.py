@@ -18,6 +18,12 @@ the phase machine's abort reason); the max vehicle jerk and the peak negative cl
 over the shift window (shift request to the end of the run); the shift time; the physical
 facing mu the bench had at the shift start.
 
+``--learned-shifts N`` measures the shift a TCU makes once it has learned the hardware: each
+cell first runs the same scenario N times, each run starting from the mu adaptation the last one
+ended with (the adaptation document, as the persisted adaptation file carries it across a
+restart, firmware_py/mu_adaptation.py), and the row is the (N+1)-th run, with the factors it
+started from (``mu_factor_start``). N = 0 (the default) is a TCU fresh from its calibration.
+
 Outputs in ``--out``: ``envelope.csv`` (one row per cell), ``envelope.json`` (configuration and
 rows), ``envelope_<temp>C.png`` (heat maps of completion, max jerk, peak negative torque, one
 row of panels per scenario x variant, one file per disk temperature), and the table on stdout.
@@ -82,15 +88,24 @@ def run_cell(task: dict) -> dict:
     from tools.run.inprocess import InProcessBench
 
     row = dict(task)
-    row.update(completed=False, fault_safe=False, fault_code=0, fault_name="", abort_reason="",
+    learned = int(task.get("learned_shifts", 0))
+    row.update(learned_shifts=learned, mu_factor_start=None, completed=False, fault_safe=False,
+               fault_code=0, fault_name="", abort_reason="",
                reason="", max_jerk_m_per_s3=None, max_jerk_t_s=None, peak_negative_torque_Nm=None,
                shift_time_s=None,
                mu_phys_shift_start=None, sim_time_s=None)
     t0 = time.perf_counter()
     try:
+        doc = None
+        for _ in range(learned):
+            doc = _learning_run(task, doc)
         b = InProcessBench(task["scenario"], variant=task["variant"], mu_model_error=task["mu_model_error"],
                            mu_physical_scale=task["mu_scale"], disk_temp_c=task["disk_temp_c"])
         try:
+            ad = b.app.control.mu_adapt
+            if doc is not None:
+                ad.load_document(doc, "envelope learning run")
+            row["mu_factor_start"] = [ad.k1, ad.k2]
             n = MAX_TICKS
             t = np.empty(n)
             w_v = np.empty(n)
@@ -146,8 +161,27 @@ def run_cell(task: dict) -> dict:
     return row
 
 
-def make_tasks(grid: Grid, scenarios, variants) -> list[dict]:
-    return [{"scenario": sc, "variant": v, "mu_model_error": e, "mu_scale": s, "disk_temp_c": tc}
+def _learning_run(task: dict, doc) -> dict:
+    """One run of the cell's scenario from adaptation document ``doc`` (None: the calibration);
+    returns the adaptation document it ends with (``--learned-shifts``)."""
+    from tools.run.inprocess import InProcessBench
+    b = InProcessBench(task["scenario"], variant=task["variant"], mu_model_error=task["mu_model_error"],
+                       mu_physical_scale=task["mu_scale"], disk_temp_c=task["disk_temp_c"])
+    try:
+        ad = b.app.control.mu_adapt
+        if doc is not None:
+            ad.load_document(doc, "envelope learning run")
+        k = 0
+        while k < MAX_TICKS and b.step():
+            k += 1
+        return ad.document()
+    finally:
+        b.close()
+
+
+def make_tasks(grid: Grid, scenarios, variants, learned_shifts: int = 0) -> list[dict]:
+    return [{"scenario": sc, "variant": v, "mu_model_error": e, "mu_scale": s, "disk_temp_c": tc,
+             "learned_shifts": learned_shifts}
             for sc in scenarios for v in variants for (e, s, tc) in grid.cells()]
 
 
@@ -176,7 +210,8 @@ def run_tasks(tasks: list[dict], jobs: int, progress=None) -> list[dict]:
 
 # ------------------------------------------------------------------------------------------
 # outputs
-CSV_COLUMNS = ("scenario", "variant", "mu_model_error", "mu_scale", "disk_temp_c", "mu_phys_shift_start",
+CSV_COLUMNS = ("scenario", "variant", "mu_model_error", "mu_scale", "disk_temp_c", "learned_shifts",
+               "mu_factor_start", "mu_phys_shift_start",
                "completed", "fault_safe", "fault_code", "fault_name", "abort_reason", "reason",
                "max_jerk_m_per_s3", "max_jerk_t_s", "peak_negative_torque_Nm", "shift_time_s", "sim_time_s",
                "wall_s")
@@ -232,7 +267,9 @@ def write_csv(rows, path: Path) -> None:
         w = csv.DictWriter(f, CSV_COLUMNS, extrasaction="ignore")
         w.writeheader()
         for r in rows:
-            w.writerow({k: ("" if r.get(k) is None else r[k]) for k in CSV_COLUMNS})
+            w.writerow({k: ("" if r.get(k) is None else
+                            "/".join(f"{x:.4f}" for x in r[k]) if isinstance(r[k], (list, tuple)) else r[k])
+                        for k in CSV_COLUMNS})
 
 
 def plot_heatmaps(rows, disk_temp_c: float, path: Path) -> None:
@@ -333,6 +370,16 @@ def _jobs(text: str) -> int:
     return n
 
 
+def _learned(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 20:
+        raise argparse.ArgumentTypeError(f"--learned-shifts must be an integer 0..20, got {text!r}")
+    return n
+
+
 def build_parser() -> argparse.ArgumentParser:
     from plant_sim.scenarios import DISK_TEMP_RANGE_C, MU_MODEL_ERROR_RANGE, MU_SCALE_RANGE
     ap = _Parser(prog="brdct envelope", description=__doc__.split("\n\n")[0])
@@ -350,6 +397,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--variants", type=_choices("--variants", ENVELOPE_VARIANTS), default=ENVELOPE_VARIANTS)
     ap.add_argument("--jobs", type=_jobs, default=min(2, os.cpu_count() or 1),
                     help="local worker processes (default min(2, cpus))")
+    ap.add_argument("--learned-shifts", type=_learned, default=0, metavar="N",
+                    help="measure each cell after N runs of it that carry the mu adaptation forward "
+                         "(a TCU that has learned the hardware; default 0: fresh from the calibration)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory (default out/envelope)")
     return ap
 
@@ -363,8 +413,9 @@ def main(argv=None) -> int:
     base = FINE if args.fine else COARSE
     grid = Grid(args.mu_model_error or base.mu_model_error, args.mu_scale or base.mu_scale,
                 args.disk_temp_c or base.disk_temp_c)
-    tasks = make_tasks(grid, args.scenarios, args.variants)
-    print(f"brdct envelope: {len(tasks)} runs on {args.jobs} process(es)", file=sys.stderr)
+    tasks = make_tasks(grid, args.scenarios, args.variants, args.learned_shifts)
+    learn = f", each after {args.learned_shifts} learning run(s)" if args.learned_shifts else ""
+    print(f"brdct envelope: {len(tasks)} runs on {args.jobs} process(es){learn}", file=sys.stderr)
     t0 = time.monotonic()
 
     def progress(done, total, failed):
@@ -380,7 +431,8 @@ def main(argv=None) -> int:
     wall = time.monotonic() - t0
     config = {"grid": {"mu_model_error": grid.mu_model_error, "mu_scale": grid.mu_scale,
                        "disk_temp_c": grid.disk_temp_c}, "scenarios": list(args.scenarios),
-              "variants": list(args.variants), "jobs": args.jobs, "wall_time_s": wall,
+              "variants": list(args.variants), "learned_shifts": args.learned_shifts,
+              "jobs": args.jobs, "wall_time_s": wall,
               "comfort_jerk_m_per_s3": COMFORT_JERK_M_PER_S3, "provenance": prov}
     paths = write_outputs(args.out, config, rows)
     print(format_table(rows))

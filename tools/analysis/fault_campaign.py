@@ -112,12 +112,10 @@ EXPECTED_VARIANT = {"conventional": {
     **{("clutch_wear", p): (fm.WARN_TOUCH_POINT, WARN, 100.0) for p in PHASES},
     ("hot_disk", "torque"): (0, NONE, math.inf),
     ("hot_disk", "inertia"): (0, NONE, math.inf),
-    # 100 N sigma on the moving on-coming clutch's sensor takes the reading out of the force band
-    # at the encoder position for the band's 4-tick debounce (32 at 4.0 ms), half a millisecond
-    # before the noise detector's EWMA (23 at 4.5 ms until the position loop stopped zeroing its
-    # reference speed, 690c9bd, which moved the operating point ~6 um): a race between two valid
-    # detectors of the same inconsistency; FAULT_SAFE either way
-    ("force_noise", "inertia"): (fm.FAULT_ENC_FORCE2, SAFE, 15.0),
+    # force_noise/inertia: the noise detector (23) and the force band at the encoder position (32)
+    # race for the same inconsistency, half a millisecond apart; 690c9bd let the band win (an
+    # override here until the mu adaptation's episodes, 2026-12-25, moved the operating point
+    # back): the generic row (the noise code) holds again
 }}
 
 
