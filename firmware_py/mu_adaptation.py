@@ -29,7 +29,7 @@ least ``mu_adapt_min_torque_Nm``):
   slipped alone for ``_SETTLE_TAUS`` filter time constants, so that nothing from before (the
   other clutch still closing, the slip of the other sign) is left in the filters. What is left
   is the power source's own torque lag behind its command, which the firmware does not know;
-  the low gain averages it over the slip phase.
+  the episode's average over its ticks and the half-step update damp it.
 
 Update per slip episode. An episode is a run of consecutive observable ticks of one clutch; it
 yields one observation of the factor, the clamp-weighted ratio

@@ -70,7 +70,8 @@ def test_nominal_standstill_lockup_is_the_same_as_without_the_extra_clamp(varian
 
 def _hot_disk_lockup(variant: str, clamp: bool):
     """The campaign's hot_disk row at launch, up to the end of the standstill LOCKUP: (final phase,
-    LOCKUP duration [s], factor at the end, fault code, abort reason). ``clamp`` False switches
+    LOCKUP duration [s], factor at the end, fault code, abort reason, clutch 1's mu factor at the
+    end). ``clamp`` False switches
     off both ways to more clamp at low mu: the lock-up's growing factor and the mu adaptation
     (which lowers mu_hold once a slip episode saw the low mu)."""
     bench = InProcessBench("upshift-validation", variant=variant)
@@ -98,44 +99,24 @@ def _hot_disk_lockup(variant: str, clamp: bool):
                 break
         code = bench.app.supervision.faults.status_code
         abort = int(st.pout.last_abort_reason)
+        k1 = ctl.mu_adapt.k1
     finally:
         bench.close()
-    return ph, t_lockup, b_end, code, abort
+    return ph, t_lockup, b_end, code, abort, k1
 
 
 @pytest.mark.parametrize("variant", ["brdct", "conventional"])
 def test_hot_disk_launch_locks_up_with_the_extra_clamp_and_times_out_without(variant):
-    ph, t_lock, b_end, code, _ = _hot_disk_lockup(variant, clamp=True)
+    ph, t_lock, b_end, code, _, k1 = _hot_disk_lockup(variant, clamp=True)
     assert ph == PH_ENGAGED, (Phase(ph).name, code)
     # the clamp acted: the factor grew, or the adaptation had already lowered mu_hold (the
     # BR-DCT's episodes see the faded facing within the lock-up and lock it before the factor's delay)
-    assert b_end > 1.2 or _hot_disk_mu_factor1(variant) < 0.9
-    ph_off, t_off, b_off, code_off, abort_off = _hot_disk_lockup(variant, clamp=False)
+    assert b_end > 1.2 or k1 < 0.9
+    ph_off, t_off, b_off, code_off, abort_off, _ = _hot_disk_lockup(variant, clamp=False)
     assert b_off == 1.0
     assert ph_off == PH_FAULT and code_off == FAULT_PHASE_TIMEOUT
     assert AbortReason(abort_off) == AbortReason.LOCKUP_TIMEOUT
     assert t_lock < t_off                          # locked before the limit that ended the other run
-
-
-def _hot_disk_mu_factor1(variant: str) -> float:
-    """Clutch 1's mu factor at the end of the hot-disk LOCKUP (both clamp ways on)."""
-    bench = InProcessBench("upshift-validation", variant=variant)
-    ev = FaultEvent("hot_disk", trigger="launch", delay_s=0.03, duration_s=math.inf, clutch=1, value=math.nan)
-    sc = campaign_scenario([ev])
-    bench.plant.scenario = sc
-    bench.plant.fault_schedule = sc.fault_schedule
-    bench.plant.start()
-    st = bench.app.state
-    seen = False
-    try:
-        while bench.step() and bench.plant.bench.t < 1.0:
-            if st.pout.phase == PH_LOCKUP:
-                seen = True
-            elif seen:
-                break
-        return bench.app.control.mu_adapt.k1
-    finally:
-        bench.close()
 
 
 def test_the_growing_clamp_factor_is_allocation_free():

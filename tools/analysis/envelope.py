@@ -85,7 +85,6 @@ def run_cell(task: dict) -> dict:
     run (``completed`` False, ``reason`` says why). Module level: spawn workers pickle it."""
     from firmware_py.phases import AbortReason
     from tools.analysis.experiments import peak_jerk, vehicle_jerk
-    from tools.run.inprocess import InProcessBench
 
     row = dict(task)
     learned = int(task.get("learned_shifts", 0))
@@ -99,12 +98,9 @@ def run_cell(task: dict) -> dict:
         doc = None
         for _ in range(learned):
             doc = _learning_run(task, doc)
-        b = InProcessBench(task["scenario"], variant=task["variant"], mu_model_error=task["mu_model_error"],
-                           mu_physical_scale=task["mu_scale"], disk_temp_c=task["disk_temp_c"])
+        b = _cell_bench(task, doc)
         try:
             ad = b.app.control.mu_adapt
-            if doc is not None:
-                ad.load_document(doc, "envelope learning run")
             row["mu_factor_start"] = [ad.k1, ad.k2]
             n = MAX_TICKS
             t = np.empty(n)
@@ -161,20 +157,30 @@ def run_cell(task: dict) -> dict:
     return row
 
 
-def _learning_run(task: dict, doc) -> dict:
-    """One run of the cell's scenario from adaptation document ``doc`` (None: the calibration);
-    returns the adaptation document it ends with (``--learned-shifts``)."""
+def _cell_bench(task: dict, doc):
+    """The cell's in-process bench, starting from adaptation document ``doc`` (None: the
+    calibration's factors)."""
     from tools.run.inprocess import InProcessBench
     b = InProcessBench(task["scenario"], variant=task["variant"], mu_model_error=task["mu_model_error"],
                        mu_physical_scale=task["mu_scale"], disk_temp_c=task["disk_temp_c"])
+    if doc is not None:
+        try:
+            b.app.control.mu_adapt.load_document(doc, "envelope learning run")
+        except BaseException:
+            b.close()
+            raise
+    return b
+
+
+def _learning_run(task: dict, doc) -> dict:
+    """One run of the cell's scenario from adaptation document ``doc`` (None: the calibration);
+    returns the adaptation document it ends with (``--learned-shifts``)."""
+    b = _cell_bench(task, doc)
     try:
-        ad = b.app.control.mu_adapt
-        if doc is not None:
-            ad.load_document(doc, "envelope learning run")
         k = 0
         while k < MAX_TICKS and b.step():
             k += 1
-        return ad.document()
+        return b.app.control.mu_adapt.document()
     finally:
         b.close()
 
