@@ -89,6 +89,15 @@ class RxState:
                  "last_status",
                  "accepted") + COUNTER_NAMES
 
+    # the counters of COUNTER_NAMES, set by setattr in __init__ (declared for type checkers)
+    lost: int
+    repeated: int
+    out_of_order: int
+    crc_error: int
+    bad_length: int
+    out_of_range: int
+    stale: int
+
     def __init__(self, codec: MessageCodec, index: int):
         self.codec = codec
         self.index = index
@@ -134,6 +143,15 @@ class RxMonitor:
     Totals: accepted, unknown_id and the counters of :data:`COUNTER_NAMES`.  states: list of
     RxState in DBC order; by_id: frame_id -> RxState.
     """
+
+    # the totals of COUNTER_NAMES, set by setattr in __init__ / reset (declared for type checkers)
+    lost: int
+    repeated: int
+    out_of_order: int
+    crc_error: int
+    bad_length: int
+    out_of_range: int
+    stale: int
 
     def __init__(self, codebook: Codebook, node: str | None = None, include_lockstep: bool = True):
         """Supervise ``node``'s rx messages; ``include_lockstep=False`` leaves the lockstep

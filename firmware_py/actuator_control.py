@@ -43,11 +43,12 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
+from typing import cast
 
 from .calibration import FirmwareCalibration, check_clutch_index
 from brdct_common.generated.dbc_values import ActuatorDriverMode
 from .disturbance_observer import ForceSensorDisturbanceObserver
-from .pack_model import PackModel
+from .pack_model import BallRampPackModel, PackModel
 from .torque_observer import ClutchTorqueObserver, MuTable
 
 
@@ -463,7 +464,8 @@ class ClutchActuatorController:
             # slip directions (eq 8 / eq 12), so the sign of the feedback follows the torque sign
             e_t = t_ref - t_hat if t_ref >= 0.0 else t_hat - t_ref
             # inverse eq 15 at the measured theta_BR: F_a that holds t_ref here (feed-forward)
-            f_star = m.actuator_force_eq15(q, obs.N, obs.F_s, t_ref)
+            # (the mu-free inverse is only accepted on a pack with eq 15: __init__)
+            f_star = cast(BallRampPackModel, m).actuator_force_eq15(q, obs.N, obs.F_s, t_ref)
             # integrate only near the reference: the large entry error is the P path's job
             # (integrating it winds the integrator up into an overshoot)
             di = g.torque_ki_N_per_Nm_s * e_t * dt if -band < e_t < band else 0.0

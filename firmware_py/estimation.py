@@ -10,6 +10,8 @@ of the off-going clutch (sec 3.4). Results go into the :class:`TickState`.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .calibration import FirmwareCalibration
 from .disturbance_observer import ForceSensorDisturbanceObserver
 from .drive_torque_estimator import DriveTorqueEstimator
@@ -17,6 +19,9 @@ from .offgoing_torque_estimator import OffgoingTorqueEstimator
 from .strategy import ShiftStrategy
 from .tick_state import TIEUP_PAPER, TickState
 from .torque_observer import ClutchTorqueObserver
+
+if TYPE_CHECKING:
+    from .control import Control
 
 
 class Estimation:
@@ -35,9 +40,9 @@ class Estimation:
         # off-going torque from the PS torque balance: the conventional pack's only estimate in
         # the tie-up experiment (sec 3.4); updated every tick on both variants (for the logs)
         self.tb_est = OffgoingTorqueEstimator(strategy.J_ps)
-        self.control = None             # the Control stage (actuator controllers in effect), bound by bind()
+        self.control: Control | None = None   # the Control stage (actuator controllers in effect), bound by bind()
 
-    def bind(self, control) -> None:
+    def bind(self, control: Control) -> None:
         """Start-up: the controllers whose last-tick state the estimate reads (open confirmation,
         the on-coming clutch's model torque)."""
         self.control = control
@@ -98,6 +103,7 @@ class Estimation:
         # torque balance of the PS shaft (offgoing_torque_estimator), with the on-coming clutch
         # of the shift in progress (last tick's phase outputs) at its model torque
         ctl = self.control
+        assert ctl is not None, "Estimation.bind() not called"
         on = st.pout.oncoming
         t_on = (ctl.a2 if on == 2 else ctl.a1).modelled_torque() if on != 0 else 0.0
         t_tb = self.tb_est.update(w_ps, st.T_ps_cmd, t_on, dt)

@@ -31,7 +31,9 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 
-from .calibration import FirmwareCalibration, check_clutch_index
+from typing import cast
+
+from .calibration import BallRampPackCalibration, FirmwareCalibration, check_clutch_index
 
 
 class PackModel(ABC):
@@ -203,7 +205,7 @@ class BallRampPackModel(PackModel):
 
     def __init__(self, cal: FirmwareCalibration, clutch_index: int):
         super().__init__(cal, clutch_index)
-        p = cal.pack
+        p = cast(BallRampPackCalibration, cal.pack)
         self.R_a = p.R_a
         self.R_s = p.R_s
         self.rb_tan = p.R_b * math.tan(p.alpha)      # R_b tan(alpha) [m]
@@ -311,7 +313,8 @@ class BallRampPackModel(PackModel):
         return f
 
     # --- the variant's decisions ----------------------------------------------------------
-    def measured_torque(self, q, normal_force_N, actuator_force_N, spring_force_N):
+    def measured_torque(self, q: float, normal_force_N: float, actuator_force_N: float,
+                        spring_force_N: float) -> float:
         """Eq 15 while the disk is compressed. Without compression (N = 0) the pack transmits
         nothing, while eq 15 would report F_s S - F_a K, which is not a torque when the actuator
         rests on its end stop (the stop, not the sensor, then takes the spring force)."""
@@ -319,19 +322,19 @@ class BallRampPackModel(PackModel):
             return self.torque_eq15(q, normal_force_N, actuator_force_N, spring_force_N)
         return 0.0
 
-    def model_torque(self, torque_mu_free_Nm, torque_eq34_Nm):
+    def model_torque(self, torque_mu_free_Nm: float, torque_eq34_Nm: float) -> float:
         """Eq 15 (measured)."""
         return torque_mu_free_Nm
 
-    def control_torque(self, torque_mu_free_Nm, torque_eq34_Nm, slip_rad_s):
+    def control_torque(self, torque_mu_free_Nm: float, torque_eq34_Nm: float, slip_rad_s: float) -> float:
         """Eq 15 carries its own sign."""
         return torque_mu_free_Nm
 
-    def release_torque(self, torque_estimate_Nm, torque_balance_Nm):
+    def release_torque(self, torque_estimate_Nm: float, torque_balance_Nm: float) -> float:
         """Sec 3.2: the BR-DCT releases on its eq-15 estimate."""
         return torque_estimate_Nm
 
-    def command_hold(self, ctrl, torque_Nm):
+    def command_hold(self, ctrl, torque_Nm: float) -> None:
         """The force-sensor target of ``hold_force`` (force loop at the calibration rate limit),
         never above the full clamp ``hold_closed_force_N`` (the lock-up's extra clamp, control.py)."""
         ctrl.set_force_rate_limit(0.0)
@@ -339,25 +342,25 @@ class BallRampPackModel(PackModel):
         cap = ctrl.g.hold_closed_force_N
         ctrl.set_force(f if f < cap else cap)
 
-    def command_locked_ramp(self, ctrl, torque_Nm, margin):
+    def command_locked_ramp(self, ctrl, torque_Nm: float, margin: float) -> None:
         """A locked clutch's eq 15 sees the transmitted torque, not the capacity: ramp the capacity
         by force (margin * T at mu_design_min, as in HOLD)."""
         ctrl.set_force_rate_limit(0.0)
         ctrl.set_force(self.hold_force(margin * torque_Nm) if torque_Nm > 0.5 else 0.0)
 
-    def position_feedforward(self, measured_force_N, position_ref_m):
+    def position_feedforward(self, measured_force_N: float, position_ref_m: float) -> float:
         """The measured force: a mu-based force model would carry the mu error amplified by the
         self-energizing gain (dF_a/dmu = -R_c N / K)."""
         return measured_force_N
 
-    def zero_torque_residual(self, q, actuator_force_N, spring_force_N):
+    def zero_torque_residual(self, q: float, actuator_force_N: float, spring_force_N: float) -> float:
         """Eq 15 with N = 0: F_s S - F_a K (S and K written out as in torque_eq15)."""
         rb_tan = self.rb_tan
         b = self.beta_max + self.beta_slope * q
         return (spring_force_N * (self.R_s * math.sin(b) + rb_tan * math.cos(b))
                 - actuator_force_N * (rb_tan + (self.L0 + self.L_slope * q) * self.R_a))
 
-    def mu_deviation(self, mu_measured, mu_table):
+    def mu_deviation(self, mu_measured: float, mu_table: float) -> float:
         """|mu (eq 14)| - mu_table (eq 34)."""
         return (mu_measured if mu_measured >= 0.0 else -mu_measured) - mu_table
 
@@ -373,23 +376,23 @@ class ConventionalPackModel(PackModel):
         """The pack coordinate is the plate travel x_p [m]."""
         return q
 
-    def gain_G(self, mu, q, lever_L=None):
+    def gain_G(self, mu: float, q: float, lever_L: float | None = None) -> float:
         """Eq 10: G = 1."""
         return 1.0
 
-    def gain_G_inv(self, mu, q, lever_L=None):
+    def gain_G_inv(self, mu: float, q: float, lever_L: float | None = None) -> float:
         """Eq 10: G_inv = 1 (same capacity both ways)."""
         return 1.0
 
-    def gain_G_s(self, mu, q):
+    def gain_G_s(self, mu: float, q: float) -> float:
         """Eq 10: G_s = 1."""
         return 1.0
 
-    def gain_G_s_inv(self, mu, q):
+    def gain_G_s_inv(self, mu: float, q: float) -> float:
         """Eq 10: G_s,inv = 1."""
         return 1.0
 
-    def actuator_force_model(self, q, mu_signed):
+    def actuator_force_model(self, q: float, mu_signed: float) -> float:
         """Eq 10: F_a = N + F_s (no mu: nothing self-energises)."""
         return self.normal_force(q) + self.Fs0 + self.k_s * q
 
@@ -398,44 +401,45 @@ class ConventionalPackModel(PackModel):
         q = self.q_from_normal_force(self.normal_force_eq34(torque_Nm, self.mu_hold))
         return self.actuator_force_model(q, 0.0) / self.force_lever
 
-    def measured_torque(self, q, normal_force_N, actuator_force_N, spring_force_N):
+    def measured_torque(self, q: float, normal_force_N: float, actuator_force_N: float,
+                        spring_force_N: float) -> float:
         """No eq 15 (the force does not depend on the torque, eq 10): reported as 0."""
         return 0.0
 
-    def mu_eq14(self, torque_eq15_Nm, normal_force_N):
+    def mu_eq14(self, torque_eq15_Nm: float, normal_force_N: float) -> float:
         """No eq 14 (it is eq 15 divided by R_c N): reported as 0."""
         return 0.0
 
-    def model_torque(self, torque_mu_free_Nm, torque_eq34_Nm):
+    def model_torque(self, torque_mu_free_Nm: float, torque_eq34_Nm: float) -> float:
         """Eq 34 (position and table mu)."""
         return torque_eq34_Nm
 
-    def control_torque(self, torque_mu_free_Nm, torque_eq34_Nm, slip_rad_s):
+    def control_torque(self, torque_mu_free_Nm: float, torque_eq34_Nm: float, slip_rad_s: float) -> float:
         """Eq 34 gives a magnitude; its sign follows the slip (locked: drive direction)."""
         return -torque_eq34_Nm if slip_rad_s < -1.0 else torque_eq34_Nm
 
-    def release_torque(self, torque_estimate_Nm, torque_balance_Nm):
+    def release_torque(self, torque_estimate_Nm: float, torque_balance_Nm: float) -> float:
         """Sec 3.4: a conventional TCU has no torque measurement of the off-going clutch; its
         release decision sees the PS-shaft torque balance."""
         return torque_balance_Nm
 
-    def command_hold(self, ctrl, torque_Nm):
+    def command_hold(self, ctrl, torque_Nm: float) -> None:
         """The eq-34 inverse for torque_Nm: a release-travel target (position/capacity clamp)."""
         ctrl.set_torque(torque_Nm)
 
-    def command_locked_ramp(self, ctrl, torque_Nm, margin):
+    def command_locked_ramp(self, ctrl, torque_Nm: float, margin: float) -> None:
         """The position model sets capacity directly: the torque target itself."""
         ctrl.set_torque(torque_Nm)
 
-    def position_feedforward(self, measured_force_N, position_ref_m):
+    def position_feedforward(self, measured_force_N: float, position_ref_m: float) -> float:
         """Eq 10 at the position reference, no torque (the model load of the lever)."""
         return self.actuator_force_model(self.q_from_travel(position_ref_m), 0.0) / self.force_lever
 
-    def zero_torque_residual(self, q, actuator_force_N, spring_force_N):
+    def zero_torque_residual(self, q: float, actuator_force_N: float, spring_force_N: float) -> float:
         """No torque model from the force: nothing to check."""
         return 0.0
 
-    def mu_deviation(self, mu_measured, mu_table):
+    def mu_deviation(self, mu_measured: float, mu_table: float) -> float:
         """No measured mu (eq 14 needs eq 15): no deviation."""
         return 0.0
 

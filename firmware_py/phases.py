@@ -168,7 +168,7 @@ TIMED_PHASES = MappingProxyType({
     Phase.EXPERIMENT: "experiment_s",
 })
 
-_P = Phase
+_P: type[Phase] = Phase   # annotated: bound again below, after del (mypy)
 #: The transition table: (from_phase, guard_name, to_phase, action_name).
 #: Rows of one phase are evaluated in this order; the first true guard fires.
 #: Guards and actions are methods ``_g_<guard>`` / ``_a_<action>`` of PhaseMachine; action
