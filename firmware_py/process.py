@@ -17,6 +17,7 @@ from brdct_common.clock import DeadlineMonitor, RealTimeClock
 from brdct_common.realtime import StallLog
 from brdct_common.recording import SignalRecorder
 
+from . import MODE as BUILD_MODE
 from .application import TcuApplication
 from .phases import ClutchRole, Phase
 from .tick_state import LOG_COLUMN_NAMES, LOG_COLUMNS
@@ -204,6 +205,8 @@ class TcuProcess:
         rx = self.node.rx
         self.summary = {
             "variant": a.variant, "clock": self.cfg.clock, "ticks": ticks, "wall_time_s": wall,
+            # which build of the tick ran: "pure" or "compiled" (BRDCT_COMPILED=1, brdct compile)
+            "build": BUILD_MODE,
             "end_reason": end_reason, "error": error,
             "final_phase": Phase(a.state.pout.phase).name, "final_gear": a.state.pout.gear,
             "shift_count": a.state.pout.shift_count, "abort_count": a.state.pout.abort_count,

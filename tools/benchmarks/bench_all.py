@@ -16,13 +16,22 @@ shared and noisy: read ratios and medians, never a single number):
 - bytecodes per in-process tick (``tick_instructions --opcodes``; firmware_py's share apart),
   the one figure here that the host's load does not move (``--no-opcodes`` skips it).
 
+The header says which build of the tick ran (``firmware_py.MODE``). Run under
+``BRDCT_COMPILED=1`` (the mypyc build of ``brdct compile``), the table adds the pure-Python
+full tick and application measured in the same run, in a child process with BRDCT_COMPILED=0,
+as the baseline of the compiled ones; its bytecode count then covers only what is not compiled.
+
 Numbers only; no assertion on any time.
 """
 from __future__ import annotations
 
 import argparse
 import gc
+import json
+import os
 import shutil
+import subprocess
+import sys
 import statistics
 import tempfile
 import time
@@ -31,6 +40,7 @@ from pathlib import Path
 import can
 
 import brdct_common.transport as transport
+from brdct_common import build_mode
 
 SCENARIO = "upshift-validation"
 TICK_S = 0.0005
@@ -201,12 +211,43 @@ def opcodes_per_tick() -> tuple[float, float]:
     return total / OPCODE_TICKS, fw / OPCODE_TICKS
 
 
+def pure_firmware_tick() -> dict:
+    """Medians and p99 [s] of the full tick and the application in a pure-Python child process
+    (the baseline of a compiled run; the same ``firmware_tick`` on brdct_unix)."""
+    env = dict(os.environ)
+    env[build_mode.ENV_SELECT] = "0"
+    out = subprocess.run([sys.executable, "-m", "tools.benchmarks.bench_all", "--firmware-tick-json"],
+                         env=env, stdout=subprocess.PIPE, text=True, check=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    if res["build"] != "pure":
+        raise RuntimeError(f"the pure-Python baseline ran the {res['build']} build")
+    return res
+
+
+def _firmware_tick_json() -> int:
+    import firmware_py
+    tmp = tempfile.mkdtemp(prefix="brdct-bench-pure-")
+    try:
+        r = firmware_tick("brdct_unix", socket_dir=tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(json.dumps({"build": firmware_py.MODE,
+                      "full_median": statistics.median(r["full"]), "full_p99": _pct(r["full"], 0.99),
+                      "app_median": statistics.median(r["app"]), "app_p99": _pct(r["app"], 0.99)}))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="brdct benchmark all", description=__doc__.split("\n\n")[0])
     ap.add_argument("--codec-n", type=int, default=20000, help="codec iterations per message")
     ap.add_argument("--no-two-process", action="store_true", help="skip the two-process run")
     ap.add_argument("--no-opcodes", action="store_true", help="skip the bytecode count (~20 s)")
+    ap.add_argument("--firmware-tick-json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.firmware_tick_json:
+        return _firmware_tick_json()
+    import firmware_py
+    build = firmware_py.MODE
     tmp = tempfile.mkdtemp(prefix="brdct-bench-all-")
     try:
         unix = firmware_tick("brdct_unix", socket_dir=tmp)
@@ -218,6 +259,7 @@ def main(argv=None) -> int:
         two = None if args.no_two_process else two_process_speed(Path(tmp) / "two-process")
         two_sleep = None if args.no_two_process else two_process_speed(Path(tmp) / "two-process-sleep", 0.0)
         ops = None if args.no_opcodes else opcodes_per_tick()
+        pure = pure_firmware_tick() if build == "compiled" else None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -255,6 +297,16 @@ def main(argv=None) -> int:
          "skipped" if two is None else f"{two['speed_vs_realtime']:.2f}x real time", ">= 4x",
          "skipped" if two_sleep is None else f"waits never poll: {two_sleep['speed_vs_realtime']:.2f}x"),
     ]
+    if pure is not None:
+        full_med = statistics.median(unix["full"])
+        rows += [
+            ("  pure Python, same run: full tick median / p99",
+             f"{pure['full_median'] * us:.1f} / {pure['full_p99'] * us:.1f} us", "",
+             f"compiled full tick {pure['full_median'] / full_med:.2f}x faster (median)"),
+            ("  pure Python, same run: application median / p99",
+             f"{pure['app_median'] * us:.1f} / {pure['app_p99'] * us:.1f} us", "",
+             f"compiled application {pure['app_median'] / app_med:.2f}x faster (median)"),
+        ]
     if two is not None:
         rows += [
             ("  plant busy / hand-over to the firmware, mean", f"{(two_tick - two_wait) * us:.1f} / {two_wait * us:.1f} us",
@@ -273,6 +325,8 @@ def main(argv=None) -> int:
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     print(f"issue 10 item 2 figures ({SCENARIO}, {len(unix['full'])} firmware ticks; shared host, noisy)")
+    print(f"build of the tick: {build}" + (" (BRDCT_COMPILED=1: mypyc, brdct compile)" if build == "compiled"
+                                           else " (pure Python; brdct compile + BRDCT_COMPILED=1 for mypyc)"))
     print(f"{'figure':<{w0}}  {'measured':<{w1}}  {'target':<9} baseline (same run)")
     for name, value, target, base in rows:
         print(f"{name:<{w0}}  {value:<{w1}}  {target:<9} {base}")

@@ -85,6 +85,9 @@ def digest_two_process(scenario: str, variant: str) -> dict:
 
 
 def digest_all(runs=RUNS, max_ticks: int = 40000, two_process=()) -> dict:
+    import firmware_py
+    # pure vs compiled (BRDCT_COMPILED=1) is the comparison this tool is most often run for
+    print(f"build of the tick: {firmware_py.MODE}", file=sys.stderr, flush=True)
     out = {}
     for sc, var in runs:
         out[f"{sc}/{var}"] = d = digest_run(sc, var, max_ticks)

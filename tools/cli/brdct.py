@@ -4,6 +4,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from brdct_common.build_mode import CompiledBuildError
+
 # name -> ("module" or "module:function", help); the function (default ``main``) takes the argv rest
 COMMANDS = {
     "bench": ("tools.cli.bench", "run a scenario: plant and firmware as two processes over CAN"),
@@ -24,6 +26,7 @@ COMMANDS = {
     "benchmark": ("tools.benchmarks.benchmark", "benchmarks: firmware, plant, codec, unix-bus, endurance"),
     "diag": ("tools.cli.diag", "UDS tester for the TCU: dtc, clear, read DID, reset (udsoncan)"),
     "a2l": ("tools.cli.a2l", "the ASAP2 (A2L) file of the TCU's XCP slave, from the firmware's registry"),
+    "compile": ("tools.build.compiled", "compile the firmware's tick with mypyc (run with BRDCT_COMPILED=1)"),
 }
 
 
@@ -44,11 +47,19 @@ def main(argv=None) -> int:
         return 2
     module_name, _, func = COMMANDS[name][0].partition(":")
     try:
+        if name != "compile":
+            # check the build here, in the parent: a bench's firmware child that failed this
+            # check would leave the plant waiting out its start-up timeout
+            importlib.import_module("firmware_py")
         module = importlib.import_module(module_name)
+        rc = getattr(module, func or "main")(rest)
+    except CompiledBuildError as exc:
+        # BRDCT_COMPILED=1 with a missing or stale build: one line, not a traceback
+        print(f"brdct {name}: {exc}", file=sys.stderr)
+        return 2
     except ModuleNotFoundError as exc:
         print(f"brdct {name}: not available in this build ({exc})", file=sys.stderr)
         return 2
-    rc = getattr(module, func or "main")(rest)
     return int(rc or 0)
 
 
