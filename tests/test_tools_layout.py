@@ -14,7 +14,7 @@ from pathlib import Path
 TOOLS = Path(__file__).resolve().parents[1] / "tools"
 
 # rooms from the top down; a room may import itself and the rooms after it, never one before it
-LAYERS = ("cli", "benchmarks", "calibration", "analysis", "run", "design")
+LAYERS = ("cli", "benchmarks", "calibration", "analysis", "run", "design", "build")
 
 
 def _modules() -> dict[str, Path]:

@@ -284,6 +284,19 @@ def main(argv=None) -> int:
          "<= 100 us", f"stock virtual bus: {_pct(stock['full'], 0.99) * us:.1f} us"),
         ("application alone, median", f"{statistics.median(unix['app']) * us:.1f} us", "<= 20 us",
          f"full tick: {statistics.median(unix['full']) * us:.1f} us"),
+    ]
+    if pure is not None:
+        # the compiled build's gain, from a pure-Python child measured in this same run
+        full_med = statistics.median(unix["full"])
+        rows += [
+            ("  pure Python, same run: full tick median / p99",
+             f"{pure['full_median'] * us:.1f} / {pure['full_p99'] * us:.1f} us", "",
+             f"compiled full tick {pure['full_median'] / full_med:.2f}x faster (median)"),
+            ("  pure Python, same run: application median / p99",
+             f"{pure['app_median'] * us:.1f} / {pure['app_p99'] * us:.1f} us", "",
+             f"compiled application {pure['app_median'] / app_med:.2f}x faster (median)"),
+        ]
+    rows += [
         ("codec encode+decode vs cantools (worst frame)", f"{ratio:.1f}x ({worst_name})", ">= 5x",
          "cantools, same run: " + ", ".join(f"{r['name']} {r['cantools_median_us']:.1f}/"
                                             f"{r['ours_median_us']:.2f} us" for r in codec_rows)),
@@ -297,16 +310,6 @@ def main(argv=None) -> int:
          "skipped" if two is None else f"{two['speed_vs_realtime']:.2f}x real time", ">= 4x",
          "skipped" if two_sleep is None else f"waits never poll: {two_sleep['speed_vs_realtime']:.2f}x"),
     ]
-    if pure is not None:
-        full_med = statistics.median(unix["full"])
-        rows += [
-            ("  pure Python, same run: full tick median / p99",
-             f"{pure['full_median'] * us:.1f} / {pure['full_p99'] * us:.1f} us", "",
-             f"compiled full tick {pure['full_median'] / full_med:.2f}x faster (median)"),
-            ("  pure Python, same run: application median / p99",
-             f"{pure['app_median'] * us:.1f} / {pure['app_p99'] * us:.1f} us", "",
-             f"compiled application {pure['app_median'] / app_med:.2f}x faster (median)"),
-        ]
     if two is not None:
         rows += [
             ("  plant busy / hand-over to the firmware, mean", f"{(two_tick - two_wait) * us:.1f} / {two_wait * us:.1f} us",
