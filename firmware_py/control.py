@@ -234,8 +234,10 @@ class Control:
         # eq 17 would teach the conventional pack a wrong mu, and a factor that moves while the
         # launch PI closes the slip puts its integral out of step: lock-up jerk 3.4 -> 21.9 m/s^3
         # measured on the drive-away launch. The shift slip phases, where the PS torque is ours,
-        # are where it learns.
-        self._adapt_update(st, a_ps, closed and st.pout.phase != _PH_LAUNCH)
+        # are where it learns. Nor in FAULT_SAFE: the fault may be in the very signals it would
+        # learn from, and a releasing clutch under a zero PS command is no shift's slip phase.
+        ph = st.pout.phase
+        self._adapt_update(st, a_ps, closed and ph != _PH_LAUNCH and ph != _PH_FAULT)
         g = self.guard
         st.guard_flags = g.flags
         st.guard_on_Nm = g.on_add_Nm

@@ -63,7 +63,9 @@ minimum). One facing alone is not enough: a disk that fades in one engagement (t
 campaign's hot disk, mu ~0.15 at +450 K on one clutch) is carried with more clamp (issue 11
 sec 4: adapt before giving up). Before, facings at the floor ended in a lock-up time-out when the
 clamp ran out (BR-DCT), or completed (conventional down-shift; and the BR-DCT too once the
-adaptation learned).
+adaptation learned). A slip phase judged in range clears the condition; RESET_FAULT clears it
+too (``rearm_low``: in FAULT_SAFE nothing slips, so without it the reset would be refused until
+a restart), and the facings are judged afresh in the next slip phases.
 
 ``update`` is allocation-free.
 """
@@ -240,8 +242,7 @@ class MuAdaptation:
             if not self._phase_judged1:       # a slip phase is judged by its first episode
                 self._phase_judged1 = True
                 self.last_low1 = self._sum_obs1 < self.mu_low_limit * self._sum_w1
-                if self.last_low1 and self.last_low2:
-                    self.mu_low1 = True
+                self._judge(1)
         self._sum_obs1 = 0.0
         self._sum_mdl1 = 0.0
         self._sum_w1 = 0.0
@@ -257,12 +258,34 @@ class MuAdaptation:
             if not self._phase_judged2:       # a slip phase is judged by its first episode
                 self._phase_judged2 = True
                 self.last_low2 = self._sum_obs2 < self.mu_low_limit * self._sum_w2
-                if self.last_low2 and self.last_low1:
-                    self.mu_low2 = True
+                self._judge(2)
         self._sum_obs2 = 0.0
         self._sum_mdl2 = 0.0
         self._sum_w2 = 0.0
         self._n2 = 0
+
+    def _judge(self, clutch: int) -> None:
+        """A slip phase of ``clutch`` was just judged: FAULT_MU_LOW of that clutch when the latest
+        slip phases of both were low; a phase in range clears both conditions (the latched code
+        itself stays until RESET_FAULT, fault_monitor.py)."""
+        if self.last_low1 and self.last_low2:
+            if clutch == 1:
+                self.mu_low1 = True
+            else:
+                self.mu_low2 = True
+        else:
+            self.mu_low1 = False
+            self.mu_low2 = False
+
+    def rearm_low(self) -> None:
+        """RESET_FAULT: forget the below-the-design-range judgement, so that the reset is
+        accepted (FAULT_SAFE has no slip phase that could clear it) and the facings are judged
+        afresh in the next slip phases of both clutches (a faded disk may have recovered). The
+        learned factors are kept."""
+        self.mu_low1 = False
+        self.mu_low2 = False
+        self.last_low1 = False
+        self.last_low2 = False
 
     def _observe_eq14(self, slip: float, t_eq15: float, mu_eq14: float, ctrl) -> float:
         """Eq 14 while slipping and loaded; 0 when not observable."""

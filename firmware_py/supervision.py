@@ -74,6 +74,8 @@ class Supervision:
         f.check_actuator_plausibility(0, pl.encoder_bad[0], pl.seized[0], pl.encoder_ticks)
         f.check_actuator_plausibility(1, pl.encoder_bad[1], pl.seized[1], pl.encoder_ticks)
         ad = self._mu_adapt
+        if f.reset_requested:
+            ad.rearm_low()
         f.check_mu_low(0, ad.mu_low1)
         f.check_mu_low(1, ad.mu_low2)
         T_ps = st.T_ps_cmd

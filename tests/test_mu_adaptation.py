@@ -5,11 +5,13 @@ file; a corrupt file falls back to the calibration, says why, and the firmware s
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import pytest
 
 from firmware_py.calibration import default_calibration_path, load_calibration
 from firmware_py.mu_adaptation import SCHEMA
+from plant_sim.scenarios import PH_FAULT, PH_NEUTRAL, REQ_RESET_FAULT, UpshiftScenario
 from test_downshift import UpThenDown
 from tools.run.inprocess import InProcessBench
 
@@ -236,3 +238,72 @@ def test_calibration_rejects_impossible_bounds():
     with pytest.raises(CalibrationError, match="closed_loop"):
         calibration_from_dict(data, "x.toml")
     assert load_calibration(default_calibration_path("conventional")).closed_loop.mu_adapt_enabled
+
+
+@dataclass
+class _ResetAfterFault(UpshiftScenario):
+    """The up-shift; on FAULT_SAFE the facings recover (bench mu back to its nominal) and the
+    driver sends RESET_FAULT; finished once the firmware is back in NEUTRAL, or at the time
+    limit with the reset refused."""
+    fault_code_seen: int = 0
+    mu_factor_at_fault: tuple = ()
+
+    def update(self, t, bench, fw):
+        if not self.fault_code_seen:
+            if fw.valid and fw.phase == PH_FAULT:
+                self._track(t, fw)
+                self.fault_code_seen = fw.fault_code
+                bench.friction1.scale = bench.friction2.scale = 1.0
+                self.requests.request = REQ_RESET_FAULT
+                return
+            super().update(t, bench, fw)
+            return
+        self._track(t, fw)
+        if fw.valid and fw.phase == PH_NEUTRAL and fw.fault_code == 0:
+            self.finish(t, True, "RESET_FAULT accepted")
+        elif t > self.time_limit_s:
+            self.finish(t, False, "time limit: RESET_FAULT refused")
+
+
+def test_reset_fault_is_accepted_after_mu_low():
+    """Both facings at the plant's floor (bench mu x 0.2, ~0.15: half the design minimum) end
+    the up-shift in FAULT_MU_LOW2 (envelope test). FAULT_SAFE has no slip phase that could
+    judge the facings again, so the condition must not outlive a RESET_FAULT: the reset is
+    accepted (NEUTRAL, code 0), the learned factors are kept, and the judgement starts afresh.
+    (Before, mu_low1/2 never cleared and the reset was refused until a restart.)"""
+    bench = InProcessBench("upshift-validation", variant="brdct")
+    sc = _ResetAfterFault("mu-low-reset", 3, 12.0, mu_physical_scale=0.2)
+    bench.plant.scenario = sc
+    sc.start(bench.plant.bench)
+    ad = bench.app.control.mu_adapt
+    try:
+        k_at_fault = None
+        while bench.tick < 40000 and bench.step():
+            if sc.fault_code_seen and k_at_fault is None:
+                k_at_fault = (ad.k1, ad.k2)
+                assert ad.mu_low2 and ad.last_low1 and ad.last_low2
+        summary = bench.plant.finish(bench.tick, None, 0.0)
+    finally:
+        bench.close()
+    assert sc.fault_code_seen == 36, sc.fault_code_seen       # FAULT_MU_LOW2
+    assert summary["success"], summary["reason"]
+    assert summary["phases"][-2:] == ["FAULT_SAFE", "NEUTRAL"]
+    assert not (ad.mu_low1 or ad.mu_low2 or ad.last_low1 or ad.last_low2)
+    assert (ad.k1, ad.k2) == k_at_fault and ad.k1 < 1.0      # what was learned stays
+    assert bench.app.supervision.faults.latched == 0
+
+
+def test_a_slip_phase_in_range_clears_the_mu_low_condition():
+    """The condition is 'the latest slip phases of both clutches were low': one judged in range
+    clears it (the latched code still needs RESET_FAULT)."""
+    bench, app = _app("brdct")
+    try:
+        ad = app.control.mu_adapt
+        ad.last_low1 = ad.last_low2 = True
+        ad._judge(2)
+        assert ad.mu_low2 and not ad.mu_low1
+        ad.last_low1 = False
+        ad._judge(1)
+        assert not (ad.mu_low1 or ad.mu_low2)
+    finally:
+        bench.close()
