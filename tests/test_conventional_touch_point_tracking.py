@@ -163,6 +163,7 @@ def _launch_row(track: bool, monkeypatch, value=None):
 
 
 @pytest.mark.slow
+@pytest.mark.pure_only("switches the tracking off by monkeypatching a method of TouchPointAdaptation, which a compiled build does not look up again")
 def test_campaign_wear_in_the_launch_locks_up_only_with_the_tracking(monkeypatch):
     """Fault campaign row clutch_wear/launch, conventional (0.84 mm of release travel 30 ms into
     the launch, both clutches): with the tracking, warning 46 and no FAULT_SAFE. At 1.2 mm (0.3 mm

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from build_aware import refused
 from firmware_py.phases import (
     CAPACITY_ROLES,
     TIMED_PHASES,
@@ -638,8 +639,9 @@ def test_dbc_value_tables_match_enums():
     ("torque_zero_Nm", "0.5", "torque_zero_Nm"),
 ])
 def test_limits_validation_names_the_field(field, value, match):
-    """Bad limits are rejected with an error naming the field."""
-    with pytest.raises((ValueError, TypeError), match=match):
+    """Bad limits are rejected with an error naming the field (a compiled build's own type check
+    may refuse the wrongly typed one first: tests/build_aware.py)."""
+    with refused((ValueError, TypeError), match):
         PhaseLimits(**{field: value})
 
 

@@ -15,6 +15,10 @@ brdct_common frame (application tick, codecs, receive monitor, node I/O) or a ge
 * ``test_codec_validate_creates_no_tuple``: decoding a received frame creates no tuple (the
   generated validate reads fields through memoryviews of a preallocated receive buffer, not
   with struct.unpack_from).
+
+The trace sees Python frames only: run on the mypyc build (``BRDCT_COMPILED=1``) it checks the
+modules left pure (application.py, the codecs, rx supervision, node I/O) and passes over the
+compiled ones unseen; CI runs it on the pure build, where it sees every module.
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ import types
 import pytest
 
 import brdct_common.codec as codec_mod
+from build_aware import COMPILED
 import firmware_py.application as app_mod
 from _alloc import TickAllocationChecker, assert_allocation_free, register_codec_sources
 from firmware_py.phases import Phase
@@ -205,7 +210,8 @@ def _run_mutant_app(stmt: str, ticks: int = 40):
     ("_m = f'{now_s:.3f}'", {"FORMAT_VALUE", "new str"}),
     ("_m = self.variant + '!'", {"new str"}),
     ("_m = list(self.frames.c_cmd.values)", {"new list"}),
-    ("_m = self.frames.receive", {"new bound method"}),
+    # (frames.py compiled: its methods are builtin methods, bound all the same)
+    ("_m = self.frames.receive", {"new bound builtin method" if COMPILED else "new bound method"}),
 ], ids=["list", "dict", "tuple", "set", "f-string", "str-concat", "list-call", "bound-method"])
 def test_mutation_in_the_tick_fails_and_names_the_line(stmt, kinds):
     """One allocating statement added to TcuApplication.tick: the checker reports it at
