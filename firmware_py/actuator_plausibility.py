@@ -36,7 +36,12 @@ debounced and latched by the fault monitor (codes 31/32 and 33/34, docs/faults.m
   count in one tick proves no speed). More friction than any healthy screw has and a lower start
   speed make its path a lower bound of a free screw's, braking travel included: if the range of
   its path exceeds ``seize_travel_counts`` while the encoder moved at most
-  ``seize_frozen_counts``, the screw is seized. A moving encoder restarts the window; a repeated
+  ``seize_frozen_counts``, the screw is seized. The slowest start bounds the travel along the
+  step only: against it (a loop reversing a screw) a faster screw must brake first. So a window
+  that starts on a step of one count or more also runs a far model from the fastest speed the
+  step allows, (|d| + 1) counts per tick, held in the encoder band (frozen + 1 counts), and
+  travel against the step counts only as far as the far model runs back (docs/faults.md, "a
+  reversal from a slow step"). A moving encoder restarts the window; a repeated
   sensor frame (``sensor_tick`` unchanged) is no new look and is skipped, and after lost frames
   the window restarts from rest. This needs neither the loop's position error nor a saturated
   current, so it works in every phase and in the force/torque loops of an engaged clutch, where
@@ -95,6 +100,15 @@ class ActuatorPlausibility:
         self.s_exp = [0.0, 0.0]            # travel it should have produced [m]
         self.s_min = [0.0, 0.0]            # lowest / highest s_exp in this standstill window [m]
         self.s_max = [0.0, 0.0]
+        # the far model screw (see _seize): started at the highest speed the window's first
+        # encoder step allows, in that step's direction far_dir (+1/-1; 0: the same as the first)
+        self.far_dir = [0, 0]
+        self.v_far = [0.0, 0.0]
+        self.s_far = [0.0, 0.0]
+        self.s_far_ext = [0.0, 0.0]        # its lowest (far_dir +1) / highest (-1) position [m]
+        # the encoder band a window allows: it ends once the encoder leaves +-frozen counts, so the
+        # screw never was more than frozen + 1 counts from the window's start [m]
+        self.band_m = (fd.seize_frozen_counts + 1) * self.travel_per_count
         # tick counter of this tick's sensor frame, set by the caller before ``update`` (-1: every
         # update is a new sample, as in unit tests); a repeated frame (late or lost frames keep the
         # last one valid) is no new look at the encoder: the seize check skips it
@@ -299,7 +313,14 @@ class ActuatorPlausibility:
         Its friction exceeds the screw's by the margin, so it brakes harder and drives slower
         than a healthy screw under the same forces: the range of its path (braking travel
         included) is a lower bound of the travel the encoder should have seen. Range above
-        ``seize_travel_counts`` with the encoder within ``seize_frozen_counts``: seized."""
+        ``seize_travel_counts`` with the encoder within ``seize_frozen_counts``: seized.
+
+        Against the window's first step the bound is the far model's (``far_dir``: started at
+        the fastest speed the step allows, so it brakes that speed before it runs back): the
+        range is then the near model's furthest point along the step minus the far model's
+        furthest point against it. The far model is clamped to the encoder band, its speed
+        stopped at the edge (the screw stayed inside the band, so it cannot have kept moving
+        there)."""
         enc = obs.encoder_count
         st = self.sensor_tick
         gap = False
@@ -327,6 +348,9 @@ class ActuatorPlausibility:
             # the end of the tick. A screw creeping at 0.2 mm/s shows 1-count steps, i.e. 3.3 mm/s
             # as a raw one-tick speed: taken at face value that "speed" seized a creeping screw
             # (sweep tie-up with a 1 kHz current chatter, docs/faults.md).
+            #
+            # The same step allows up to (|d| + 1) counts per tick: the far model starts there
+            # (a decelerating screw's speed at the end of the tick is below its mean; see _seize).
             q = self.v_quantum
             if v_enc > q:
                 v0 = v_enc - q - (thr + self.c_v * v_enc - net) * self.inv_m * self.dt * 0.5
@@ -339,28 +363,18 @@ class ActuatorPlausibility:
             else:
                 v0 = 0.0
             self._restart(k, enc, v0)
+            if v_enc >= q:
+                self.far_dir[k] = 1
+                self.v_far[k] = v_enc + q
+            elif v_enc <= -q and enc > _ENDSTOP_COUNTS:
+                self.far_dir[k] = -1
+                self.v_far[k] = v_enc - q
             return
-        v_old = self.v_exp[k]
         a = self.inv_m * self.dt
-        if v_old > 0.0:
-            # Coulomb friction opposes the motion, not the force: it adds to an opposing force,
-            # and cannot reverse the screw (a force alternating around the balance -- a current
-            # chattering at 1 kHz -- then only creeps the model screw, as it does a real one)
-            v = v_old + (net - thr - self.c_v * v_old) * a
-            if v < 0.0:
-                v = 0.0
-        elif v_old < 0.0:
-            v = v_old + (net + thr - self.c_v * v_old) * a
-            if v > 0.0:
-                v = 0.0
-        elif net > thr:
-            v = (net - thr) * a
-        elif net < -thr:
-            v = (net + thr) * a
-        else:
-            v = 0.0                        # static friction may hold the screw
+        dt = self.dt
+        v = _screw_speed(self.v_exp[k], net, thr, self.c_v, a)
         self.v_exp[k] = v
-        s_k = self.s_exp[k] + v * self.dt
+        s_k = self.s_exp[k] + v * dt
         self.s_exp[k] = s_k
         if s_k > self.s_max[k]:
             self.s_max[k] = s_k
@@ -368,7 +382,32 @@ class ActuatorPlausibility:
             self.s_min[k] = s_k
         # the encoder stayed within +-frozen counts of enc_ref while a free screw would have
         # covered this range of positions (braking travel is evidence too: it is a lower bound)
-        self.seized[k] = self.s_max[k] - self.s_min[k] > self.seize_travel_m
+        far = self.far_dir[k]
+        if far == 0:
+            self.seized[k] = self.s_max[k] - self.s_min[k] > self.seize_travel_m
+            return
+        v = _screw_speed(self.v_far[k], net, thr, self.c_v, a)
+        s_f = self.s_far[k] + v * dt
+        band = self.band_m
+        if far > 0:
+            if s_f > band:                 # held inside the encoder band (see above)
+                s_f = band
+                if v > 0.0:
+                    v = 0.0
+            if s_f < self.s_far_ext[k]:
+                self.s_far_ext[k] = s_f
+            rng = self.s_max[k] - self.s_far_ext[k]
+        else:
+            if s_f < -band:
+                s_f = -band
+                if v < 0.0:
+                    v = 0.0
+            if s_f > self.s_far_ext[k]:
+                self.s_far_ext[k] = s_f
+            rng = self.s_far_ext[k] - self.s_min[k]
+        self.v_far[k] = v
+        self.s_far[k] = s_f
+        self.seized[k] = rng > self.seize_travel_m
 
     def _restart(self, k: int, enc: int, v: float) -> None:
         """The encoder moved: a new standstill window starts at count ``enc`` with the model
@@ -378,7 +417,30 @@ class ActuatorPlausibility:
         self.s_exp[k] = 0.0
         self.s_min[k] = 0.0
         self.s_max[k] = 0.0
+        self.far_dir[k] = 0
+        self.v_far[k] = 0.0
+        self.s_far[k] = 0.0
+        self.s_far_ext[k] = 0.0
         self.seized[k] = False
+
+
+def _screw_speed(v_old: float, net: float, thr: float, c_v: float, a: float) -> float:
+    """The model screw's speed after one tick [m/s]: m_eq dv/dt = F_net - (thr + c_v |v|) sgn v
+    (``a`` = dt / m_eq). Coulomb friction opposes the motion, not the force: it adds to an
+    opposing force, and cannot reverse the screw (a force alternating around the balance -- a
+    current chattering at 1 kHz -- then only creeps the model screw, as it does a real one); at
+    rest, static friction holds it while |F_net| <= thr."""
+    if v_old > 0.0:
+        v = v_old + (net - thr - c_v * v_old) * a
+        return v if v > 0.0 else 0.0
+    if v_old < 0.0:
+        v = v_old + (net + thr - c_v * v_old) * a
+        return v if v < 0.0 else 0.0
+    if net > thr:
+        return (net - thr) * a
+    if net < -thr:
+        return (net + thr) * a
+    return 0.0
 
 
 __all__ = ["ActuatorPlausibility"]

@@ -667,3 +667,97 @@ def test_a_repeated_sensor_frame_is_no_new_evidence(variant):
     assert first < 0
     first, _, _ = _screw_run(variant, lambda t: 0.0, 60, 0.095, seize_tick=10)
     assert 10 <= first <= 12
+
+
+
+
+# Clutch 2's actuator in a power-on down-shift of the envelope (conventional pack, MuModelError
+# +0.4, bench mu x 1.2, 80 degC, mu adaptation episodes of 50 ms), 5590-5637 ticks (0.5 ms), as
+# the check saw it: encoder count (from the first row), raw force reading [N], the current
+# command the sensors had seen [A]. Nothing is seized: the loaded screw moves out at ~1 count per
+# tick, its loop pulls it back with ~-800 N of unbalance for three ticks (5619-5621) and then
+# holds a pull of -160..-30 N; the true screw brakes its forward motion (2.75 mm/s at 5621) and
+# creeps back at up to 2 mm/s, 4 counts in 16 ticks.
+_REVERSAL = [
+    (0, 191.8, 2.2299),
+    (0, 191.0, 2.2945),
+    (1, 191.0, 2.3374),
+    (1, 191.2, 2.0023),
+    (1, 191.4, 2.1387),
+    (1, 191.6, 2.2294),
+    (1, 191.4, 2.2897),
+    (2, 191.6, 2.3295),
+    (2, 191.4, 1.9924),
+    (2, 191.8, 2.1275),
+    (2, 191.8, 2.2172),
+    (2, 191.8, 2.2767),
+    (3, 192.4, 9.9311),
+    (4, 192.0, 10.1117),
+    (5, 193.2, 10.3891),
+    (7, 193.6, 10.7403),
+    (9, 194.8, 2.7458),
+    (11, 195.4, 0.8911),
+    (13, 196.2, 0.6702),
+    (15, 197.0, 0.5157),
+    (17, 197.6, 0.4056),
+    (19, 199.0, 0.3249),
+    (21, 199.0, 0.2637),
+    (22, 200.4, 0.2156),
+    (24, 200.6, 0.5395),
+    (25, 201.2, 8.0044),
+    (27, 202.0, 8.7788),
+    (29, 203.0, 9.0888),
+    (32, 203.4, 0.9114),
+    (34, 204.4, -7.1562),
+    (35, 205.6, -7.6556),
+    (36, 206.6, -7.7857),
+    (37, 206.8, -0.5984),
+    (37, 206.8, 0.0189),
+    (37, 206.8, 0.4776),
+    (37, 197.0, 0.7792),
+    (37, 187.4, 0.976),
+    (37, 187.8, 1.103),
+    (37, 187.4, 1.1833),
+    (37, 187.2, 1.2325),
+    (36, 187.2, 1.261),
+    (36, 187.0, 1.6391),
+    (35, 187.2, 1.5267),
+    (35, 186.6, 1.8109),
+    (34, 186.0, 1.6359),
+    (34, 186.0, 1.8783),
+    (33, 185.6, 1.6755),
+    (33, 185.8, 1.8993),
+]
+
+
+def _replay(rows, freeze_at=None):
+    """Feed ``rows`` to a fresh check (clutch index 0 of the conventional calibration, the same
+    actuator); from row ``freeze_at`` on the encoder stays at that row's count (a screw seized
+    there). Returns the first row with the seize flag, -1 if none."""
+    cal, obs, ctrl, pl = _parts("conventional")
+    ctrl.mode = int(ActuatorMode.TORQUE)          # the on-coming clutch's loop in that phase
+    first = -1
+    for i, (d, f, cmd) in enumerate(rows):
+        if freeze_at is not None and i >= freeze_at:
+            d = rows[freeze_at][0]
+        pl.sensor_tick = i
+        ctrl.current_cmd_A = cmd
+        obs.update(5000 + d, f)
+        pl.update(0, obs, ctrl, True, True, force_N=f)
+        if pl.seized[0] and first < 0:
+            first = i
+    return first
+
+
+def test_a_loaded_screw_reversing_from_a_slow_step_is_not_seized():
+    """The recorded reversal above ended in FAULT_ACT_SEIZED2 at its last row: the model screw
+    had started the window at rest (a one-count step proves no speed), so the pull reversed it at
+    once and it ran 20 counts back (-4.5 mm/s) while the true screw was still braking its forward
+    motion. The window's far model starts at the fastest speed the step allows (2 counts per
+    tick) and stays in the encoder band; the backward travel counts only as far as that model
+    runs back: no seize on this run. A screw seized at row 26, under the same commands, is still
+    found within 20 ms (15 rows here)."""
+    assert _replay(_REVERSAL) == -1
+    first = _replay(_REVERSAL, freeze_at=26)
+    assert first > 26 and (first - 26) * TICK < 0.020, first
+
