@@ -15,7 +15,8 @@ what the manifest recorded, and the build must be for this interpreter. A refuse
 CompiledBuildError (an ImportError) naming the file and the command that rebuilds; it never falls back to pure Python
 silently, since a benchmark or a bench run would then report the wrong thing.
 
-Only the firmware package is redirected: its ``__path__`` gets the build directory in front,
+Only the packages of :data:`COMPILED_PACKAGES` are redirected (the firmware and the plant's physics
+step; the two processes choose alike, as they inherit the variable): each ``__path__`` gets the build directory in front,
 where the import system finds the extension modules before the sources (extension modules
 come first in a path entry's loaders); the modules not compiled (calibration, application,
 shift_controller, ...) still load from the sources, so their ``__file__``-relative files
@@ -33,7 +34,7 @@ from pathlib import Path
 ENV_SELECT = "BRDCT_COMPILED"
 ENV_DIR = "BRDCT_COMPILED_DIR"
 MANIFEST_NAME = "manifest.json"
-MANIFEST_FORMAT = 1
+MANIFEST_FORMAT = 2              # 2: qualified module names, plant_sim too
 REBUILD = "brdct compile"
 
 
@@ -43,15 +44,21 @@ class CompiledBuildError(ImportError):
 # the tick-path modules mypyc compiles (docs/speed_notes.md says why the others are not):
 # application (soft_reset re-runs __init__; benchmarks replace app.tick on the instance),
 # shift_controller (its H-inf kernels are generated with exec, which mypyc does not see)
-COMPILED_MODULES = (
+COMPILED_MODULES = tuple(f"firmware_py.{m}" for m in (
     "estimation", "supervision", "control", "actuator_control", "torque_observer", "phases",
     "fault_monitor", "slip_guard", "pack_model", "tick_state", "frames",
     "disturbance_observer", "drive_torque_estimator", "offgoing_torque_estimator",
     "launch_control", "mu_adaptation", "reference_planner", "actuator_plausibility",
     "touch_point_adaptation",
-)
+)) + tuple(f"plant_sim.{m}" for m in (
+    # the bench's physics step; its process loop, scenarios and recording stay pure (process.py
+    # holds the bus and the recorder, whose types mypyc would need spelled out first)
+    "bench", "friction", "clutch_pack", "thermal", "sensors", "power_source", "clutch_capacity",
+))
 # the packages whose sources mypyc reads; a change in any of them makes a build stale
-SOURCE_PACKAGES = ("firmware_py", "brdct_common")
+SOURCE_PACKAGES = ("firmware_py", "brdct_common", "plant_sim")
+# the packages a compiled build redirects (each calls select() from its __init__)
+COMPILED_PACKAGES = ("firmware_py", "plant_sim")
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -124,16 +131,19 @@ def check_build(build_dir: Path, root: Path = REPO_ROOT) -> dict:
                           f"run `{REBUILD}`")
     suffix = extension_suffix()
     for name in manifest.get("modules", ()):
-        so = build_dir / "firmware_py" / f"{name}{suffix}"
+        pkg, _, mod = str(name).partition(".")
+        so = build_dir / pkg / f"{mod}{suffix}"
         if not so.is_file():
-            raise CompiledBuildError(f"{where} lacks {so.name} for firmware_py.{name}: run `{REBUILD}`")
+            raise CompiledBuildError(f"{where} lacks {pkg}/{so.name} for {name}: run `{REBUILD}`")
     return manifest
 
 
-def select(package_path: list[str], environ: dict[str, str] | os._Environ[str] = os.environ) -> str:
-    """Put the compiled build in front of ``package_path`` if BRDCT_COMPILED=1; the mode chosen.
+def select(package_path: list[str], package: str = "firmware_py",
+           environ: dict[str, str] | os._Environ[str] = os.environ) -> str:
+    """Put the compiled build of ``package`` in front of ``package_path`` if BRDCT_COMPILED=1;
+    the mode chosen.
 
-    Called once by ``firmware_py/__init__.py`` with the package's ``__path__``.
+    Called once by the ``__init__.py`` of each of :data:`COMPILED_PACKAGES` with its ``__path__``.
     """
     value = environ.get(ENV_SELECT, "")
     if value in ("", "0"):
@@ -145,7 +155,7 @@ def select(package_path: list[str], environ: dict[str, str] | os._Environ[str] =
     # mypyc's modules import their shared library ('<hash>__mypyc') as a top-level module
     if str(build_dir) not in sys.path:
         sys.path.insert(0, str(build_dir))
-    package_path.insert(0, str(build_dir / "firmware_py"))
+    package_path.insert(0, str(build_dir / package))
     return "compiled"
 
 

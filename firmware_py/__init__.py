@@ -5,4 +5,4 @@
 """
 from brdct_common.build_mode import select as _select
 
-MODE = _select(__path__)
+MODE = _select(__path__, "firmware_py")

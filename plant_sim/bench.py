@@ -36,12 +36,14 @@ from __future__ import annotations
 
 import math
 import random
+from typing import Any
 
 from brdct_common.generated.dbc_values import ActuatorDriverMode, PsMode
 
 from .clutch_pack import make_pack
 from .friction import FacingFriction
 from .params import BenchParams
+from .power_source import EngineLikeSource
 from .thermal import ClutchThermal
 
 TWO_PI = 2.0 * math.pi
@@ -83,7 +85,7 @@ class Bench:
 
     def __init__(self, params: BenchParams):
         self.params = params
-        var = params.variation               # seeded spread; its tolerances are already in params.pack
+        var: Any = params.variation               # seeded spread; its tolerances are already in params.pack
         self.pack = make_pack(params)
         self.variant = params.variant
         p = params
@@ -113,7 +115,7 @@ class Bench:
         self.rng = random.Random(p.sensors.seed)
         self.act1 = Actuator()
         self.act2 = Actuator()
-        self.engine = None            # plant_sim.power_source.EngineLikeSource (drive-away scenarios)
+        self.engine: EngineLikeSource | None = None   # the drive-away scenarios' engine-like source
         self.T_grade = 0.0            # road-grade torque at the wheel [Nm] (> 0 pulls backwards)
         self.reset()
 

@@ -20,6 +20,7 @@ from brdct_common.clock import DeadlineMonitor, LockstepClock, RealTimeClock
 from brdct_common.realtime import StallLog
 from brdct_common.recording import SignalRecorder
 
+from . import MODE as PLANT_BUILD
 from .bench import ACT_CURRENT, ACT_HOLD, ACT_RETRACT, Bench, PS_OFF, PS_SPEED, PS_TORQUE
 from .clutch_capacity import capacities_into
 from .scenarios import FirmwareView, Scenario
@@ -414,6 +415,7 @@ class PlantProcess:
         summary.update({
             "variant": b.variant, "clock": self.cfg.clock, "sim_time_s": b.t, "ticks": tick,
             "wall_time_s": wall, "speed_vs_realtime": b.t / wall if wall > 0 else math.inf,
+            "build": PLANT_BUILD,       # "pure" or "compiled" physics step (BRDCT_COMPILED=1)
             # lockstep: the wall time spent waiting for the firmware (its tick, both bus hops and
             # the plant's deferred recording writes, which run at the start of the wait)
             "lockstep_wait_s": self.lockstep_wait_s,

@@ -22,33 +22,35 @@ REPO = Path(__file__).resolve().parents[1]
 
 def _fake_build(d: Path, *, sources=None, interpreter=None, modules=(), touch=()) -> Path:
     """A build directory with a manifest (and empty stand-ins for extension modules)."""
-    (d / "firmware_py").mkdir(parents=True)
+    for pkg in build_mode.COMPILED_PACKAGES:
+        (d / pkg).mkdir(parents=True)
     manifest = {"format": build_mode.MANIFEST_FORMAT,
                 "interpreter": interpreter or build_mode.interpreter_tag(),
                 "mypy": "test", "built_utc": "-", "modules": list(modules),
                 "sources": build_mode.source_digests() if sources is None else sources}
     (d / build_mode.MANIFEST_NAME).write_text(json.dumps(manifest))
     for m in touch:
-        (d / "firmware_py" / f"{m}{build_mode.extension_suffix()}").write_bytes(b"")
+        pkg, _, mod = m.partition(".")
+        (d / pkg / f"{mod}{build_mode.extension_suffix()}").write_bytes(b"")
     return d
 
 
 def test_pure_python_unless_asked():
     path = ["/src/firmware_py"]
-    assert build_mode.select(path, {}) == "pure"
-    assert build_mode.select(path, {"BRDCT_COMPILED": "0"}) == "pure"
+    assert build_mode.select(path, "firmware_py", {}) == "pure"
+    assert build_mode.select(path, "firmware_py", {"BRDCT_COMPILED": "0"}) == "pure"
     assert path == ["/src/firmware_py"]
 
 
 def test_a_bad_switch_value_is_named():
     with pytest.raises(ImportError, match=r"BRDCT_COMPILED='yes': expected 1"):
-        build_mode.select([], {"BRDCT_COMPILED": "yes"})
+        build_mode.select([], "firmware_py", {"BRDCT_COMPILED": "yes"})
 
 
 def test_a_missing_build_says_how_to_build(tmp_path):
     env = {"BRDCT_COMPILED": "1", "BRDCT_COMPILED_DIR": str(tmp_path / "none")}
     with pytest.raises(build_mode.CompiledBuildError, match=r"does not exist .*run `brdct compile`"):
-        build_mode.select([], env)
+        build_mode.select([], "firmware_py", env)
 
 
 def test_a_stale_build_names_the_changed_new_and_removed_sources(tmp_path):
@@ -72,8 +74,9 @@ def test_a_build_for_another_interpreter_is_refused(tmp_path):
 
 
 def test_a_build_missing_a_module_names_it(tmp_path):
-    d = _fake_build(tmp_path / "b", modules=("phases", "control"), touch=("phases",))
-    with pytest.raises(build_mode.CompiledBuildError, match=r"firmware_py\.control"):
+    d = _fake_build(tmp_path / "b", modules=("firmware_py.phases", "plant_sim.bench"),
+                    touch=("firmware_py.phases",))
+    with pytest.raises(build_mode.CompiledBuildError, match=r"plant_sim/bench.* for plant_sim\.bench"):
         build_mode.check_build(d)
 
 
@@ -86,10 +89,10 @@ def test_a_corrupt_manifest_is_refused(tmp_path):
 
 
 def test_a_matching_build_goes_in_front_of_the_sources(tmp_path, monkeypatch):
-    d = _fake_build(tmp_path / "b", modules=("phases",), touch=("phases",))
+    d = _fake_build(tmp_path / "b", modules=("firmware_py.phases",), touch=("firmware_py.phases",))
     monkeypatch.setattr(sys, "path", list(sys.path))
     path = ["/src/firmware_py"]
-    mode = build_mode.select(path, {"BRDCT_COMPILED": "1", "BRDCT_COMPILED_DIR": str(d)})
+    mode = build_mode.select(path, "firmware_py", {"BRDCT_COMPILED": "1", "BRDCT_COMPILED_DIR": str(d)})
     assert mode == "compiled"
     assert path == [str(d / "firmware_py"), "/src/firmware_py"]   # extensions first, sources after
     assert sys.path[0] == str(d)                                  # mypyc's shared library
@@ -127,10 +130,10 @@ def test_compiled_tick_is_bit_identical_to_pure_python(tmp_path):
     r = subprocess.run(identity + ["record", str(ref)], cwd=REPO, env=pure_env,
                        capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "build of the tick: pure" in r.stderr
+    assert "build of the tick: pure (plant physics: pure)" in r.stderr
     r = subprocess.run(identity + ["check", str(ref)], cwd=REPO, env=comp_env,
                        capture_output=True, text=True, timeout=900)
-    assert "build of the tick: compiled" in r.stderr, r.stderr[-2000:]
+    assert "build of the tick: compiled (plant physics: compiled)" in r.stderr, r.stderr[-2000:]
     assert r.returncode == 0 and "8 runs, identical" in r.stdout, r.stdout + r.stderr[-2000:]
 
     out = tmp_path / "bench"
@@ -140,4 +143,5 @@ def test_compiled_tick_is_bit_identical_to_pure_python(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     fw = json.loads((out / "firmware_summary.json").read_text())
     assert fw["build"] == "compiled"
+    assert json.loads((out / "result.json").read_text())["plant"]["build"] == "compiled"   # the plant process
     assert fw["shift_count"] == 1 and fw["fault_code"] == 0

@@ -28,7 +28,8 @@ RUNS = tuple((sc, var) for sc in ("upshift-validation", "tieup", "downshift", "l
 TIMING_COLUMNS = ("compute_us",)
 TIMING_KEYS = ("wall_time_s", "speed_vs_realtime", "lockstep_wait_s", "lockstep_spin",
                "plant_tick_compute", "plant_stalls", "params_source",
-               "can_log_time_origin_unix_s")   # two-process runs: the Unix time of sim time 0
+               "can_log_time_origin_unix_s",   # two-process runs: the Unix time of sim time 0
+               "build")                        # which build ran: what the comparison varies
 
 
 def _csv_digest(path: Path, drop: tuple[str, ...]) -> str:
@@ -86,8 +87,9 @@ def digest_two_process(scenario: str, variant: str) -> dict:
 
 def digest_all(runs=RUNS, max_ticks: int = 40000, two_process=()) -> dict:
     import firmware_py
+    import plant_sim
     # pure vs compiled (BRDCT_COMPILED=1) is the comparison this tool is most often run for
-    print(f"build of the tick: {firmware_py.MODE}", file=sys.stderr, flush=True)
+    print(f"build of the tick: {firmware_py.MODE} (plant physics: {plant_sim.MODE})", file=sys.stderr, flush=True)
     out = {}
     for sc, var in runs:
         out[f"{sc}/{var}"] = d = digest_run(sc, var, max_ticks)

@@ -60,7 +60,7 @@ def build(out: Path, *, log=print) -> dict:
     try:
         _stage_sources(stage)
         staged = build_mode.source_digests(stage)
-        targets = [f"firmware_py/{m}.py" for m in build_mode.COMPILED_MODULES]
+        targets = [m.replace(".", "/") + ".py" for m in build_mode.COMPILED_MODULES]
         # a compiled build must not be compiled against (or import) an older compiled build
         env = {k: v for k, v in os.environ.items()
                if k not in (build_mode.ENV_SELECT, build_mode.ENV_DIR)}
@@ -71,7 +71,8 @@ def build(out: Path, *, log=print) -> dict:
         elapsed = time.monotonic() - t0
         if out.exists():
             shutil.rmtree(out)
-        (out / "firmware_py").mkdir(parents=True)
+        for pkg in build_mode.COMPILED_PACKAGES:
+            (out / pkg).mkdir(parents=True)
         (out / "build.log").write_text(f"$ {' '.join(cmd)}\n{proc.stdout}\n{proc.stderr}")
         if proc.returncode != 0:
             tail = (proc.stdout + proc.stderr).strip().splitlines()[-5:]
@@ -79,10 +80,11 @@ def build(out: Path, *, log=print) -> dict:
                                f"{out / 'build.log'} has it all; last lines:\n" + "\n".join(tail))
         suffix = build_mode.extension_suffix()
         for m in build_mode.COMPILED_MODULES:
-            so = stage / "firmware_py" / f"{m}{suffix}"
+            pkg, _, mod = m.partition(".")
+            so = stage / pkg / f"{mod}{suffix}"
             if not so.is_file():
-                raise CompileError(f"mypyc ended without {so.name}; see {out / 'build.log'}")
-            shutil.move(str(so), out / "firmware_py" / so.name)
+                raise CompileError(f"mypyc ended without {pkg}/{so.name}; see {out / 'build.log'}")
+            shutil.move(str(so), out / pkg / so.name)
         shared = sorted(stage.glob(f"*__mypyc{suffix}"))
         for so in shared:                    # the runtime shared by the modules of one group
             shutil.move(str(so), out / so.name)
