@@ -210,6 +210,7 @@ class ClosedLoopCalibration:
     guard_max_correction_Nm: float
     guard_decay_Nm_per_s: float         # corrections fade at this rate once the condition clears
     mu_adapt_enabled: bool
+    mu_adapt_shared_prior: bool         # a clutch not yet observed takes the other's learned factor
     mu_adapt_episode_gain: float        # share of a slip episode's factor error taken at its end
     mu_adapt_episode_step_max: float    # |factor change| per episode at most
     mu_adapt_episode_min_s: float       # shorter episodes are dropped [s of observation]
@@ -473,6 +474,7 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.integer("guard_confirm_ticks", minimum=1, maximum=40),
         s.nonnegative("guard_flare_gain_Nm_per_rad_s"), s.nonnegative("guard_max_correction_Nm"),
         s.positive("guard_decay_Nm_per_s"), _boolean(s, "mu_adapt_enabled"),
+        _boolean(s, "mu_adapt_shared_prior"),
         s.nonnegative("mu_adapt_episode_gain", maximum=1.0), s.nonnegative("mu_adapt_episode_step_max"),
         s.positive("mu_adapt_episode_min_s", maximum=1.0), s.positive("mu_adapt_episode_max_s", maximum=10.0),
         s.positive("mu_low_fault_fraction", maximum=1.0),
@@ -483,7 +485,8 @@ def _calibration_from_dict(data: dict[str, Any], source: str) -> FirmwareCalibra
         s.positive("downshift_breakaway_slip_rad_s"), s.positive("downshift_slipin_rate_Nm_per_s"),
         s.positive("downshift_slipin_floor", maximum=1.0), s.positive("downshift_torque_rise_s"),
         s.positive("downshift_ps_filter_s"))
-    s.finish(ignore=("enabled", "part_friction_dob", "guard_enabled", "mu_adapt_enabled"))
+    s.finish(ignore=("enabled", "part_friction_dob", "guard_enabled", "mu_adapt_enabled",
+                     "mu_adapt_shared_prior"))
     if closed.mu_adapt_factor_max < 1.0:
         raise s.error("mu_adapt_factor_max", f"must be >= 1 (the calibration itself), got {closed.mu_adapt_factor_max}")
 

@@ -48,7 +48,7 @@ into a 0.2 % change per shift. The factor is logged every tick (firmware_signals
 mu_factor1/2), the episodes are counted.
 
 Persistence. ``save(path)`` writes the factors as JSON (schema ``brdct-mu-adaptation/1``, the
-variant, both factors, the slip time observed); ``load(path)`` validates schema, variant and
+variant, both factors, the slip time observed in total across restarts); ``load(path)`` validates schema, variant and
 bounds. Anything wrong (missing file excepted: a new TCU starts from the calibration) falls
 back to k = 1, records why in ``load_error``, and the firmware starts anyway.
 
@@ -66,6 +66,11 @@ clamp ran out (BR-DCT), or completed (conventional down-shift; and the BR-DCT to
 adaptation learned). A slip phase judged in range clears the condition; RESET_FAULT clears it
 too (``rearm_low``: in FAULT_SAFE nothing slips, so without it the reset would be refused until
 a restart), and the facings are judged afresh in the next slip phases.
+
+Shared prior (``mu_adapt_shared_prior``, off in the shipped calibrations). Until a clutch has
+slipped under observation itself (``own1/2``), its models take the other clutch's factor at each
+of that clutch's episodes. It helps when both facings are alike and hurts when they differ
+(docs/experiments.md, "A shared prior, measured on facings that differ").
 
 ``update`` is allocation-free.
 """
@@ -93,6 +98,7 @@ class MuAdaptation:
         c = cal.closed_loop
         self.variant = cal.variant
         self.enabled = c.enabled and c.mu_adapt_enabled
+        self.shared_prior = c.mu_adapt_shared_prior
         self.episode_gain = c.mu_adapt_episode_gain
         self.episode_step = c.mu_adapt_episode_step_max
         self.episode_min_ticks = max(1, int(math.ceil(c.mu_adapt_episode_min_s / tick_s - 1e-9)))
@@ -140,6 +146,8 @@ class MuAdaptation:
         self.observed_s2 = 0.0
         self.episodes1 = 0                     # episodes that updated the factor since start-up
         self.episodes2 = 0
+        self.own1 = False                      # the factor is this clutch's own (an episode of it, or a
+        self.own2 = False                      # file that had observed it), not the other's as prior
         self.k_obs1 = 0.0                      # the last such episode's observation (0: none yet)
         self.k_obs2 = 0.0
         self._sum_obs1 = 0.0                   # the open episode: sum(mu_obs N), sum(mu_model N), sum(N), ticks
@@ -238,7 +246,11 @@ class MuAdaptation:
             self.k_obs1 = k_obs
             self.k1 = self._step(self.k1, k_obs)
             self.episodes1 += 1
+            self.own1 = True
             self._apply(self.ctrls1, self.pack1, self.k1)
+            if self.shared_prior and not self.own2:
+                self.k2 = self.k1
+                self._apply(self.ctrls2, self.pack2, self.k2)
             if not self._phase_judged1:       # a slip phase is judged by its first episode
                 self._phase_judged1 = True
                 self.last_low1 = self._sum_obs1 < self.mu_low_limit * self._sum_w1
@@ -254,7 +266,11 @@ class MuAdaptation:
             self.k_obs2 = k_obs
             self.k2 = self._step(self.k2, k_obs)
             self.episodes2 += 1
+            self.own2 = True
             self._apply(self.ctrls2, self.pack2, self.k2)
+            if self.shared_prior and not self.own1:
+                self.k1 = self.k2
+                self._apply(self.ctrls1, self.pack1, self.k1)
             if not self._phase_judged2:       # a slip phase is judged by its first episode
                 self._phase_judged2 = True
                 self.last_low2 = self._sum_obs2 < self.mu_low_limit * self._sum_w2
@@ -341,6 +357,8 @@ class MuAdaptation:
 
     # ------------------------------------------------------------------ persistence (outside the tick)
     def document(self) -> dict:
+        """What the adaptation file holds (``observed_slip_s``: slip time observed in total, this
+        start-up and those before it)."""
         return {"schema": SCHEMA, "variant": self.variant, "mu_factor": [self.k1, self.k2],
                 "observed_slip_s": [self.observed_s1, self.observed_s2]}
 
@@ -364,10 +382,12 @@ class MuAdaptation:
             k1, k2 = self._validate(doc, str(path))
         except (ValueError, OSError, UnicodeDecodeError) as exc:
             self.k1 = self.k2 = 1.0
+            self.own1 = self.own2 = False
             self.load_error = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
             self.restore_models()
             return False
         self.k1, self.k2 = k1, k2
+        self._take_history(doc)
         self.loaded_from = str(path)
         self.restore_models()
         return True
@@ -377,8 +397,26 @@ class MuAdaptation:
         holds), validated as ``load`` validates a file (ValueError naming ``source``): the UDS
         soft reset carries the factors learned so far across the rebuild of the application."""
         self.k1, self.k2 = self._validate(doc, source)
+        self._take_history(doc)
         self.loaded_from = source
         self.restore_models()
+
+    def _take_history(self, doc: dict) -> None:
+        """From a (validated) document: the slip time observed so far (``observed_slip_s``, kept
+        adding up across restarts) and which factors are the clutch's own, not to be replaced by
+        the shared prior: the clutch slipped under observation (> 0), or its factor is not the
+        calibration's 1 (a file written before the totals were kept, or by hand)."""
+        obs = doc.get("observed_slip_s")
+        ks = doc["mu_factor"]
+        self.own1 = ks[0] != 1.0
+        self.own2 = ks[1] != 1.0
+        if isinstance(obs, list) and len(obs) == 2 and all(
+                isinstance(o, (int, float)) and not isinstance(o, bool) and math.isfinite(o) and o >= 0.0
+                for o in obs):
+            self.observed_s1 = float(obs[0])
+            self.observed_s2 = float(obs[1])
+            self.own1 = self.own1 or obs[0] > 0.0
+            self.own2 = self.own2 or obs[1] > 0.0
 
     def _validate(self, doc, source: str) -> tuple[float, float]:
         if not isinstance(doc, dict):

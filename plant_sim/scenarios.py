@@ -77,6 +77,7 @@ class Scenario:
     t_shift_start: float = math.nan
     t_shift_end: float = math.nan
     mu_physical_scale: float = 1.0      # "physical mu deviates" injection on the plant side
+    clutch2_mu_rel: float = 1.0         # clutch 2's facing mu over clutch 1's (1: alike)
     mu_model_error: float = 0.0         # sent as BENCH_SCENARIO_CTRL.MuModelError (firmware side)
     settle_after_s: float = 0.5         # how long to keep recording after the shift completed
     disk_temp_c: float | None = None    # warm start of both clutches' plates [degC]; None: ambient
@@ -86,7 +87,7 @@ class Scenario:
         self.requests.experiment_id = self.experiment_id
         self.requests.mu_model_error = self.mu_model_error
         bench.friction1.scale = self.mu_physical_scale
-        bench.friction2.scale = self.mu_physical_scale
+        bench.friction2.scale = self.mu_physical_scale * self.clutch2_mu_rel
         if self.disk_temp_c is not None:
             bench.set_disk_temperature(1, self.disk_temp_c)
             bench.set_disk_temperature(2, self.disk_temp_c)
@@ -204,6 +205,8 @@ class UpshiftScenario(Scenario):
                            "disk_temp_start_C": self.disk_temp_c}
         if self.experiment_id == EXP_TIEUP:
             out["settings"]["tieup_protocol"] = self.tieup_protocol
+        if self.clutch2_mu_rel != 1.0:
+            out["settings"]["clutch2_mu_rel"] = self.clutch2_mu_rel
         return out
 
 
@@ -377,12 +380,14 @@ MU_MODEL_ERROR_RANGE = (-0.9, 0.9)
 # ~0.035 (an oil-contaminated facing), 3.0 ~1.05 (above any dry organic facing); outside that the
 # friction model is used beyond anything it was built from
 MU_SCALE_RANGE = (0.1, 3.0)
+CLUTCH2_MU_REL_RANGE = (0.5, 2.0)       # facings that differ: clutch 2 over clutch 1
 SHIFT_SCENARIOS = ("upshift-validation", "downshift", "tieup")
 
 
 def make_scenario(name: str, *, mu_model_error: float | None = None,
                   mu_physical_scale: float = 1.0, disturbance_observer: bool = False,
-                  tieup_protocol: str = "paper", disk_temp_c: float | None = None) -> Scenario:
+                  tieup_protocol: str = "paper", disk_temp_c: float | None = None,
+                  clutch2_mu_rel: float = 1.0) -> Scenario:
     """Scenario by name; unknown names raise ValueError listing the known ones.
 
     ``mu_model_error`` (relative, BENCH_SCENARIO_CTRL.MuModelError, every scenario): sent to the
@@ -392,7 +397,9 @@ def make_scenario(name: str, *, mu_model_error: float | None = None,
     ``tieup_protocol`` (tie-up only): "paper" (sec 3.4, default) or "legacy"; another value, or
     "legacy" for another scenario, raises ValueError naming it. ``disk_temp_c``: facing
     temperature of both clutches at the start [degC]; default SHIFT_DISK_TEMP_C for the shift
-    experiments (SHIFT_SCENARIOS), bench ambient for the others."""
+    experiments (SHIFT_SCENARIOS), bench ambient for the others. ``clutch2_mu_rel``: clutch 2's
+    physical mu over clutch 1's (facings that differ; default 1: alike), within
+    CLUTCH2_MU_REL_RANGE; clutch 2's mu scale times it must stay within MU_SCALE_RANGE."""
     if mu_model_error is not None:
         lo, hi = MU_MODEL_ERROR_RANGE
         if not (math.isfinite(mu_model_error) and lo <= mu_model_error <= hi):
@@ -401,7 +408,16 @@ def make_scenario(name: str, *, mu_model_error: float | None = None,
     lo, hi = MU_SCALE_RANGE
     if not (math.isfinite(mu_physical_scale) and lo <= mu_physical_scale <= hi):
         raise ValueError(f"mu_physical_scale {mu_physical_scale!r} outside the physical range {lo:g}..{hi:g}")
+    lo, hi = CLUTCH2_MU_REL_RANGE
+    if not (math.isfinite(clutch2_mu_rel) and lo <= clutch2_mu_rel <= hi):
+        raise ValueError(f"clutch2_mu_rel {clutch2_mu_rel!r} outside {lo:g}..{hi:g}")
+    lo, hi = MU_SCALE_RANGE
+    if not lo <= mu_physical_scale * clutch2_mu_rel <= hi:
+        raise ValueError(f"clutch 2's mu scale {mu_physical_scale * clutch2_mu_rel:g} (mu_physical_scale "
+                         f"{mu_physical_scale:g} x clutch2_mu_rel {clutch2_mu_rel:g}) outside the physical "
+                         f"range {lo:g}..{hi:g}")
     sc = _make_scenario(name, mu_model_error, mu_physical_scale, disturbance_observer, tieup_protocol)
+    sc.clutch2_mu_rel = float(clutch2_mu_rel)
     if mu_model_error is not None:
         sc.mu_model_error = float(mu_model_error)
     sc.mu_physical_scale = float(mu_physical_scale)

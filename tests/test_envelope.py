@@ -55,7 +55,9 @@ def test_cells_inside_and_outside_the_envelope(tmp_path):
                                         (["--scenarios", "tieup"], "--scenarios"),
                                         (["--jobs", "0"], "--jobs"),
                                         (["--learned-shifts", "-1"], "--learned-shifts"),
-                                        (["--learned-shifts", "two"], "--learned-shifts")])
+                                        (["--learned-shifts", "two"], "--learned-shifts"),
+                                        (["--clutch2-mu-rel", "3"], "--clutch2-mu-rel"),
+                                        (["--clutch2-mu-rel", "x"], "--clutch2-mu-rel")])
 def test_bad_grid_values_give_one_line_and_exit_2(argv, word, capsys, tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(argv + ["--out", str(tmp_path / "o")])
@@ -85,3 +87,24 @@ def test_learned_shifts_measure_the_run_after_the_learning_runs():
     assert learned["learned_shifts"] == 1
     k1, k2 = learned["mu_factor_start"]
     assert 1.05 < k1 < 1.6 and 1.05 < k2 < 1.6, learned["mu_factor_start"]
+
+
+def test_facings_that_differ_reach_the_bench():
+    """--clutch2-mu-rel R: clutch 2's facing mu is R times clutch 1's on the bench (the mu scale
+    sets both alike otherwise); the row records it; out of range or past the physical mu range
+    it is refused with the value named."""
+    from plant_sim.scenarios import make_scenario
+    from tools.analysis.envelope import _cell_bench
+    task = {"scenario": "upshift-validation", "variant": "conventional", "mu_model_error": 0.0,
+            "mu_scale": 1.2, "disk_temp_c": 40.0, "clutch2_mu_rel": 0.8}
+    b = _cell_bench(task, None)
+    try:
+        p = b.plant.bench
+        assert p.friction1.scale == 1.2 and p.friction2.scale == pytest.approx(0.96)
+        assert b.plant.scenario.summary()["settings"]["clutch2_mu_rel"] == 0.8
+    finally:
+        b.close()
+    with pytest.raises(ValueError, match="clutch2_mu_rel 2.5"):
+        make_scenario("upshift-validation", clutch2_mu_rel=2.5)
+    with pytest.raises(ValueError, match=r"clutch 2's mu scale 3\.6"):
+        make_scenario("upshift-validation", mu_physical_scale=2.0, clutch2_mu_rel=1.8)

@@ -307,3 +307,76 @@ def test_a_slip_phase_in_range_clears_the_mu_low_condition():
         assert not (ad.mu_low1 or ad.mu_low2)
     finally:
         bench.close()
+
+
+def _prior_app(shared: bool):
+    """The conventional up-shift bench, bench mu x 0.84 (the start-up lock-up teaches clutch 1),
+    with the shared prior as asked (``mu_adapt_shared_prior``, read at start-up: set on the
+    adaptation object here, before the first tick)."""
+    bench = InProcessBench("upshift-validation", variant="conventional", mu_physical_scale=0.84)
+    bench.app.control.mu_adapt.shared_prior = shared
+    return bench, bench.app
+
+
+@pytest.mark.parametrize("shared", [False, True])
+def test_shared_prior_hands_clutch_1s_factor_to_the_unobserved_clutch_2(shared):
+    """In the start-up lock-up only clutch 1 slips. With the shared prior clutch 2's models take
+    clutch 1's learned factor until clutch 2's own first episode (then each clutch keeps its own);
+    without it clutch 2 stays at the calibration's 1 until it slips itself."""
+    bench, app = _prior_app(shared)
+    try:
+        ad = app.control.mu_adapt
+        while bench.tick < 40000 and bench.step():
+            if ad.episodes1 and not ad.episodes2:
+                break
+        assert ad.episodes1 >= 1 and ad.episodes2 == 0 and ad.k1 != 1.0
+        assert ad.own1 and not ad.own2
+        if shared:
+            assert ad.k2 == ad.k1 and app.control.act2.mu_factor == ad.k1
+        else:
+            assert ad.k2 == 1.0 and app.control.act2.mu_factor == 1.0
+        while bench.tick < 40000 and bench.step():
+            if ad.episodes2:
+                break
+        assert ad.own2
+        k1 = ad.k1
+        while bench.tick < 40000 and bench.step():
+            pass
+        assert ad.k1 == k1 or ad.episodes1 > 1        # clutch 2's learning no longer moves k1
+    finally:
+        bench.close()
+
+
+def test_which_factors_are_a_clutchs_own_survives_a_restart(tmp_path):
+    """The file's observed_slip_s adds up across restarts, and a clutch that had slipped is its
+    own after a restart: the prior never overwrites what a clutch learned itself. A file without
+    the field counts a factor other than 1 as learned."""
+    path = tmp_path / "mu_adaptation.json"
+    bench, app = _app()
+    try:
+        ad = app.control.mu_adapt
+        ad.observed_s1, ad.observed_s2 = 0.4, 0.0
+        ad.k1, ad.k2 = 0.8, 1.0
+        app.save_adaptation(path)
+    finally:
+        bench.close()
+    bench, app = _app()
+    try:
+        ad = app.control.mu_adapt
+        app.load_adaptation(path)
+        assert (ad.own1, ad.own2) == (True, False)
+        assert ad.observed_s1 == 0.4                     # totals carried on
+        doc = json.loads(path.read_text())
+        del doc["observed_slip_s"]
+        doc["mu_factor"] = [1.0, 1.2]
+        ad.load_document(doc, "hand-written")
+        assert (ad.own1, ad.own2) == (False, True)
+    finally:
+        bench.close()
+
+
+def test_the_shipped_calibrations_leave_the_shared_prior_off():
+    """Measured on the fine envelope (docs/experiments.md, "A shared prior"): it lowers the
+    first shift's tie-ups when both facings are alike and raises them when they differ."""
+    for v in ("brdct", "conventional"):
+        assert load_calibration(default_calibration_path(v)).closed_loop.mu_adapt_shared_prior is False

@@ -162,7 +162,8 @@ def _cell_bench(task: dict, doc):
     calibration's factors)."""
     from tools.run.inprocess import InProcessBench
     b = InProcessBench(task["scenario"], variant=task["variant"], mu_model_error=task["mu_model_error"],
-                       mu_physical_scale=task["mu_scale"], disk_temp_c=task["disk_temp_c"])
+                       mu_physical_scale=task["mu_scale"], disk_temp_c=task["disk_temp_c"],
+                       clutch2_mu_rel=task.get("clutch2_mu_rel", 1.0))
     if doc is not None:
         try:
             b.app.control.mu_adapt.load_document(doc, "envelope learning run")
@@ -185,9 +186,10 @@ def _learning_run(task: dict, doc) -> dict:
         b.close()
 
 
-def make_tasks(grid: Grid, scenarios, variants, learned_shifts: int = 0) -> list[dict]:
+def make_tasks(grid: Grid, scenarios, variants, learned_shifts: int = 0,
+               clutch2_mu_rel: float = 1.0) -> list[dict]:
     return [{"scenario": sc, "variant": v, "mu_model_error": e, "mu_scale": s, "disk_temp_c": tc,
-             "learned_shifts": learned_shifts}
+             "learned_shifts": learned_shifts, "clutch2_mu_rel": clutch2_mu_rel}
             for sc in scenarios for v in variants for (e, s, tc) in grid.cells()]
 
 
@@ -216,7 +218,7 @@ def run_tasks(tasks: list[dict], jobs: int, progress=None) -> list[dict]:
 
 # ------------------------------------------------------------------------------------------
 # outputs
-CSV_COLUMNS = ("scenario", "variant", "mu_model_error", "mu_scale", "disk_temp_c", "learned_shifts",
+CSV_COLUMNS = ("scenario", "variant", "mu_model_error", "mu_scale", "clutch2_mu_rel", "disk_temp_c", "learned_shifts",
                "mu_factor_start", "mu_phys_shift_start",
                "completed", "fault_safe", "fault_code", "fault_name", "abort_reason", "reason",
                "max_jerk_m_per_s3", "max_jerk_t_s", "peak_negative_torque_Nm", "shift_time_s", "sim_time_s",
@@ -386,6 +388,18 @@ def _learned(text: str) -> int:
     return n
 
 
+def _rel(text: str) -> float:
+    from plant_sim.scenarios import CLUTCH2_MU_REL_RANGE
+    lo, hi = CLUTCH2_MU_REL_RANGE
+    try:
+        r = float(text)
+    except ValueError:
+        r = math.nan
+    if not (math.isfinite(r) and lo <= r <= hi):
+        raise argparse.ArgumentTypeError(f"--clutch2-mu-rel must be a number {lo:g}..{hi:g}, got {text!r}")
+    return r
+
+
 def build_parser() -> argparse.ArgumentParser:
     from plant_sim.scenarios import DISK_TEMP_RANGE_C, MU_MODEL_ERROR_RANGE, MU_SCALE_RANGE
     ap = _Parser(prog="brdct envelope", description=__doc__.split("\n\n")[0])
@@ -406,6 +420,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--learned-shifts", type=_learned, default=0, metavar="N",
                     help="measure each cell after N runs of it that carry the mu adaptation forward "
                          "(a TCU that has learned the hardware; default 0: fresh from the calibration)")
+    ap.add_argument("--clutch2-mu-rel", type=_rel, default=1.0, metavar="R",
+                    help="clutch 2's facing mu over clutch 1's in every cell (facings that differ; "
+                         "default 1: alike, as the mu scale sets both)")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory (default out/envelope)")
     return ap
 
@@ -419,7 +436,7 @@ def main(argv=None) -> int:
     base = FINE if args.fine else COARSE
     grid = Grid(args.mu_model_error or base.mu_model_error, args.mu_scale or base.mu_scale,
                 args.disk_temp_c or base.disk_temp_c)
-    tasks = make_tasks(grid, args.scenarios, args.variants, args.learned_shifts)
+    tasks = make_tasks(grid, args.scenarios, args.variants, args.learned_shifts, args.clutch2_mu_rel)
     learn = f", each after {args.learned_shifts} learning run(s)" if args.learned_shifts else ""
     print(f"brdct envelope: {len(tasks)} runs on {args.jobs} process(es){learn}", file=sys.stderr)
     t0 = time.monotonic()
@@ -438,6 +455,7 @@ def main(argv=None) -> int:
     config = {"grid": {"mu_model_error": grid.mu_model_error, "mu_scale": grid.mu_scale,
                        "disk_temp_c": grid.disk_temp_c}, "scenarios": list(args.scenarios),
               "variants": list(args.variants), "learned_shifts": args.learned_shifts,
+              "clutch2_mu_rel": args.clutch2_mu_rel,
               "jobs": args.jobs, "wall_time_s": wall,
               "comfort_jerk_m_per_s3": COMFORT_JERK_M_PER_S3, "provenance": prov}
     paths = write_outputs(args.out, config, rows)
