@@ -60,6 +60,9 @@ SOURCE_PACKAGES = ("firmware_py", "brdct_common", "plant_sim")
 # the packages a compiled build redirects (each calls select() from its __init__)
 COMPILED_PACKAGES = ("firmware_py", "plant_sim")
 
+# where in a build mypyc's shared runtime library goes (the only directory put on sys.path)
+SHARED_DIR = "_mypyc_shared"
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -152,9 +155,13 @@ def select(package_path: list[str], package: str = "firmware_py",
         raise CompiledBuildError(f"{ENV_SELECT}={value!r}: expected 1 (compiled) or 0 / unset (pure Python)")
     build_dir = build_dir_from_env(environ)
     check_build(build_dir)
-    # mypyc's modules import their shared library ('<hash>__mypyc') as a top-level module
-    if str(build_dir) not in sys.path:
-        sys.path.insert(0, str(build_dir))
+    # mypyc's modules import their shared library ('<hash>__mypyc') as a top-level module. It
+    # sits in a directory of its own: build_dir itself on sys.path would make its package
+    # directories (no __init__.py) importable as namespace packages ahead of an editable
+    # install's finder, and a later `import plant_sim` would get the empty one
+    shared = str(build_dir / SHARED_DIR)
+    if shared not in sys.path:
+        sys.path.insert(0, shared)
     package_path.insert(0, str(build_dir / package))
     return "compiled"
 

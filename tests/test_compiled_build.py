@@ -95,7 +95,24 @@ def test_a_matching_build_goes_in_front_of_the_sources(tmp_path, monkeypatch):
     mode = build_mode.select(path, "firmware_py", {"BRDCT_COMPILED": "1", "BRDCT_COMPILED_DIR": str(d)})
     assert mode == "compiled"
     assert path == [str(d / "firmware_py"), "/src/firmware_py"]   # extensions first, sources after
-    assert sys.path[0] == str(d)                                  # mypyc's shared library
+    assert sys.path[0] == str(d / build_mode.SHARED_DIR)           # mypyc's shared library only
+
+
+def test_both_packages_import_from_the_build_without_the_repo_on_sys_path(tmp_path, monkeypatch):
+    """The `brdct` console script runs with .venv/bin, not the repository, on sys.path: the
+    packages come from the editable install's finder, which the import system asks after the
+    path entries. A build directory on sys.path would then make its package directories (no
+    __init__.py) namespace packages: `import plant_sim` after firmware_py gave an empty one
+    ("cannot import name 'MODE' from 'plant_sim' (unknown location)")."""
+    d = _fake_build(tmp_path / "b")
+    env = dict(os.environ, BRDCT_COMPILED="1", BRDCT_COMPILED_DIR=str(d))
+    code = ("import sys; sys.path[:] = [p for p in sys.path if p not in ('', %r)]; "
+            "import firmware_py, plant_sim; print(firmware_py.MODE, plant_sim.MODE, "
+            "plant_sim.__file__ is not None)" % str(REPO))
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["compiled", "compiled", "True"]
 
 
 def test_the_cli_refuses_a_stale_build_in_one_line(tmp_path):

@@ -86,8 +86,9 @@ def build(out: Path, *, log=print) -> dict:
                 raise CompileError(f"mypyc ended without {pkg}/{so.name}; see {out / 'build.log'}")
             shutil.move(str(so), out / pkg / so.name)
         shared = sorted(stage.glob(f"*__mypyc{suffix}"))
+        (out / build_mode.SHARED_DIR).mkdir()
         for so in shared:                    # the runtime shared by the modules of one group
-            shutil.move(str(so), out / so.name)
+            shutil.move(str(so), out / build_mode.SHARED_DIR / so.name)
         if build_mode.source_digests() != staged:
             raise CompileError("the sources changed while mypyc ran: run `brdct compile` again")
         manifest = {"format": build_mode.MANIFEST_FORMAT,
