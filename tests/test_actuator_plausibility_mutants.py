@@ -417,6 +417,36 @@ def _seize_model(cal, f, net, v0, ticks):
     return out
 
 
+def _far_model(cal, f, net, d_counts, ticks):
+    """The window's far model written out (a step of one count or more: started at (|d| + 1)
+    counts per tick in the step's direction, the same equation of motion as ``_seize_model``,
+    held inside the encoder band of frozen + 1 counts with its speed stopped at the edge).
+    Returns its furthest point against the step per tick, or None for d = 0 (no far model)."""
+    if d_counts == 0:
+        return None
+    fd = cal.fault_detection
+    tpc = _tpc(cal)
+    sgn = 1.0 if d_counts > 0 else -1.0
+    band = (fd.seize_frozen_counts + 1) * tpc
+    v0 = (d_counts + sgn) * tpc / TICK
+    out = []
+    ext = 0.0
+    v_prev = v0
+    s_f = 0.0
+    # step by step with the clamp (the clamp changes the speed the next tick starts from)
+    for _ in range(ticks):
+        (v, _), = _seize_model(cal, f, net, v_prev, 1)
+        s_f += v * TICK
+        if sgn * s_f > band:
+            s_f = sgn * band
+            if sgn * v > 0.0:
+                v = 0.0
+        ext = min(ext, s_f) if sgn > 0 else max(ext, s_f)
+        v_prev = v
+        out.append(ext)
+    return out
+
+
 def _start_speed(cal, f, net, d_counts):
     """The slowest speed a d-count step in one tick proves: (|d| - 1) counts per tick, less half
     a tick of the model's braking (thr + c_v |v| against the motion, the unbalance along it)."""
@@ -483,6 +513,7 @@ def test_seize_model_screw_path_is_the_lower_bound_screws(variant, d, net, readi
     assert pl.enc_ref[0] == enc and not pl.seized[0]
     assert pl.v_exp[0] == pytest.approx(v0, rel=1e-9, abs=1e-12)
     lo = hi = 0.0
+    far = _far_model(cal, f, net_est, d, 120)
     for t, (v, s_t) in enumerate(_seize_model(cal, f, net_est, v0, 120)):
         st += 1
         pl.sensor_tick = st
@@ -492,7 +523,10 @@ def test_seize_model_screw_path_is_the_lower_bound_screws(variant, d, net, readi
         assert pl.v_exp[0] == pytest.approx(v, rel=1e-9, abs=1e-12), t
         assert pl.s_exp[0] == pytest.approx(s_t, rel=1e-9, abs=1e-15), t
         assert pl.s_max[0] - pl.s_min[0] == pytest.approx(hi - lo, rel=1e-9, abs=1e-15), t
-        assert pl.seized[0] is (hi - lo > s_lim), t
+        # travel against the step counts as far as the far model runs back (docs/faults.md)
+        rng = hi - lo if far is None else (hi - far[t] if d > 0 else far[t] - lo)
+        assert pl.seized[0] is (rng > s_lim), (t, rng)
+    assert pl.seized[0]                         # every case is found within the 60 ms
     if d in (1, -1, 2, -2):
         assert v0 == 0.0                        # (the cases meant to start at rest do)
     elif d:
