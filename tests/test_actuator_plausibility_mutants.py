@@ -698,3 +698,53 @@ def test_the_stop_zone_of_the_observer_includes_its_last_count(variant):
         obs.update(n + 1, f)
         pl.update(0, obs, ctrl, True, True, f)
     assert pl.v_model[0] < 0.0
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_the_far_model_runs_only_after_a_proven_step_outside_the_stop_zone(variant):
+    """The window's far model (docs/faults.md, "a reversal from a slow step") starts after a
+    step of one count or more, at (|d| + 1) counts per tick in the step's direction; never after
+    a restart from rest (lost frames), and not after a backward step into the end-stop zone
+    (count <= 30: the stop may be what stopped the screw, as for the near model's start speed).
+    Then a forward unbalance on a screw frozen at count 30 is judged by the near model alone:
+    seized on the tick its written-out path passes ``seize_travel_counts``."""
+    cal, obs, ctrl, pl = _parts(variant)
+    m = obs.maps
+    f = m.actuator_force_model(0.0, 0.0) / m.force_lever
+    q = _tpc(cal) / TICK
+    ctrl.mode = int(ActuatorMode.TORQUE)
+    ctrl.current_cmd_A = (f + 400.0) / pl.kF
+    st = 0
+    for _ in range(40):                        # lost frames at count 100: restarts from rest
+        st += 2
+        pl.sensor_tick = st
+        obs.update(100, f)
+        pl.update(0, obs, ctrl, True, True, f)
+        assert pl.far_dir[0] == 0
+    for c, far, v_far in ((101, 0, None), (102, 0, None), (103, 1, 2 * q), (99, -1, -5 * q)):
+        st += 1
+        pl.sensor_tick = st
+        obs.update(c, f)
+        pl.update(0, obs, ctrl, True, True, f)
+        assert pl.far_dir[0] == far, c
+        if v_far is not None:
+            assert pl.enc_ref[0] == c
+            assert pl.v_far[0] == pytest.approx(v_far, rel=1e-12)   # set at the restart, not yet stepped
+    # into the stop zone: a 3-count step back to count 30 (the zone's last count) runs none
+    for c in (35, 33):
+        st += 1
+        pl.sensor_tick = st
+        obs.update(c, f)
+        pl.update(0, obs, ctrl, True, True, f)
+    st += 1
+    pl.sensor_tick = st
+    obs.update(ENDSTOP_COUNTS, f)
+    pl.update(0, obs, ctrl, True, True, f)
+    assert pl.enc_ref[0] == ENDSTOP_COUNTS and pl.far_dir[0] == 0 and pl.v_exp[0] == 0.0
+    s_lim = cal.fault_detection.seize_travel_counts * _tpc(cal)
+    for t, (v, s_t) in enumerate(_seize_model(cal, f, pl.net_force_N[0], 0.0, 120)):
+        st += 1
+        pl.sensor_tick = st
+        obs.update(ENDSTOP_COUNTS, f)
+        pl.update(0, obs, ctrl, True, True, f)
+        assert pl.seized[0] is (s_t > s_lim), t
