@@ -75,7 +75,21 @@ COUNTER_NAMES = ("lost", "repeated", "out_of_order", "crc_error", "bad_length", 
                  "stale")
 
 
-class RxState:
+class _Counters:
+    """The counters of COUNTER_NAMES, which RxState (per message) and RxMonitor (totals) set by
+    setattr in a loop: declared once here for type checkers (no slots, no values of its own)."""
+
+    __slots__ = ()
+    lost: int
+    repeated: int
+    out_of_order: int
+    crc_error: int
+    bad_length: int
+    out_of_range: int
+    stale: int
+
+
+class RxState(_Counters):
     """Supervision state of one received message.
 
     codec: its MessageCodec; index: position in RxMonitor.states; valid: fresh data usable;
@@ -88,15 +102,6 @@ class RxState:
                  "last_counter", "accepted_counter", "counter_modulus", "max_delta_counter", "sm",
                  "last_status",
                  "accepted") + COUNTER_NAMES
-
-    # the counters of COUNTER_NAMES, set by setattr in __init__ (declared for type checkers)
-    lost: int
-    repeated: int
-    out_of_order: int
-    crc_error: int
-    bad_length: int
-    out_of_range: int
-    stale: int
 
     def __init__(self, codec: MessageCodec, index: int):
         self.codec = codec
@@ -137,21 +142,12 @@ class RxState:
         return f"RxState({self.name}, valid={self.valid}, accepted={self.accepted}, {counts}{sm})"
 
 
-class RxMonitor:
+class RxMonitor(_Counters):
     """Receive supervision for the messages ``node`` receives in ``codebook``.
 
     Totals: accepted, unknown_id and the counters of :data:`COUNTER_NAMES`.  states: list of
     RxState in DBC order; by_id: frame_id -> RxState.
     """
-
-    # the totals of COUNTER_NAMES, set by setattr in __init__ / reset (declared for type checkers)
-    lost: int
-    repeated: int
-    out_of_order: int
-    crc_error: int
-    bad_length: int
-    out_of_range: int
-    stale: int
 
     def __init__(self, codebook: Codebook, node: str | None = None, include_lockstep: bool = True):
         """Supervise ``node``'s rx messages; ``include_lockstep=False`` leaves the lockstep
