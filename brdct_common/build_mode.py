@@ -10,8 +10,8 @@ docs/speed_notes.md.
 
 A compiled build is a snapshot of the sources. A build whose sources were edited since would
 run code that is no longer in the repository, so :func:`select` refuses it: every ``.py`` file
-of ``firmware_py`` and ``brdct_common`` (all that mypyc read to compile the tick) must hash to
-what the manifest recorded, and the build must be for this interpreter. A refused build raises
+of :data:`SOURCE_PACKAGES` (all that mypyc read to compile the tick and the plant's physics) must
+hash to what the manifest recorded, and the build must be for this interpreter. A refused build raises
 CompiledBuildError (an ImportError) naming the file and the command that rebuilds; it never falls back to pure Python
 silently, since a benchmark or a bench run would then report the wrong thing.
 
