@@ -52,8 +52,14 @@ Per-tick code is allocation-free: floats, ints and two-element lists made at sta
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, cast
 
 from .calibration import FirmwareCalibration
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .actuator_control import ClutchActuatorController
+    from .pack_model import BallRampPackModel
+    from .torque_observer import ClutchTorqueObserver
 
 _OPEN = 0                      # ActuatorMode.OPEN: the driver retracts open-loop (current unknown)
 _ENDSTOP_COUNTS = 30           # near the retracted end stop the screw rests on the stop
@@ -131,7 +137,8 @@ class ActuatorPlausibility:
         self.encoder_bad = [False, False]
         self.seized = [False, False]
 
-    def update(self, k: int, obs, ctrl, sensors_valid: bool, commanding: bool,
+    def update(self, k: int, obs: ClutchTorqueObserver, ctrl: ClutchActuatorController,
+               sensors_valid: bool, commanding: bool,
                force_N: float | None = None) -> None:
         """Clutch k (0/1): ``force_N`` this tick's raw force-sensor reading [N] (not the observer's
         part-friction corrected force: whether that correction runs is the controller's choice, and
@@ -175,7 +182,7 @@ class ActuatorPlausibility:
         self.encoder_bad[k] = bad
         self._seize(k, obs, v_enc, judged, force_N)
 
-    def _encoder_force(self, k: int, obs, force_N: float) -> bool:
+    def _encoder_force(self, k: int, obs: ClutchTorqueObserver, force_N: float) -> bool:
         """Force band at the encoder position (eq 8/12, eq 10 conventional). The band is an upper
         bound, so it takes the earliest touch point the pack can have: the calibrated one of the
         new pack (wear only moves the touch point later), or the adapted one if that is earlier.
@@ -201,7 +208,8 @@ class ActuatorPlausibility:
             # F_a is linear in N with dF_a/dN = (R_b tan a + mu_b R_c) / K (eq 12; 1 by eq 10)
             dn = m.normal_force(q + (m.q_touch - q_t)) - m.normal_force(q)
             if m.has_mu_free:
-                dn *= (m.rb_tan + self.mu_bound * m.R_c) / m.force_arm(q)
+                b = cast("BallRampPackModel", m)
+                dn *= (b.rb_tan + self.mu_bound * b.R_c) / b.force_arm(q)
             f_hi += dn
         f = m.force_lever * force_N                             # F_a at the pack from the raw reading
         e = f - f_hi - (self.tol_rel * (f if f >= 0.0 else -f) + self.tol_N)
@@ -304,7 +312,7 @@ class ActuatorPlausibility:
         self._r_idx[k] = 0
         self.v_residual_mean[k] = 0.0
 
-    def _seize(self, k: int, obs, v_enc: float, judged: bool, force_N: float) -> None:
+    def _seize(self, k: int, obs: ClutchTorqueObserver, v_enc: float, judged: bool, force_N: float) -> None:
         """Expected travel of a free screw while the encoder stands still (codes 33/34).
 
         The model screw obeys m_eq dv/dt = F_net - (F_c + margin + c_v |v|) sgn v, friction

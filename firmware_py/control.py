@@ -20,6 +20,8 @@ The per-role clutch commands are methods bound once at start-up into a list inde
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .actuator_control import ClutchActuatorController
 from .calibration import FirmwareCalibration
 from brdct_common.generated.dbc_values import ActuatorDriverMode, ExperimentId, PsMode, TieupProtocol
@@ -31,6 +33,9 @@ from .shift_controller import HinfCoefficients, HinfShiftController
 from .slip_guard import SlipGuard
 from .strategy import ShiftStrategy
 from .tick_state import TIEUP_LEGACY, TIEUP_OFF, TIEUP_PAPER, TickState
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .estimation import Estimation
 
 _PH_TP = int(Phase.TORQUE_PHASE)
 _PH_IP = int(Phase.INERTIA_PHASE)
@@ -89,7 +94,7 @@ class Control:
     """Shift and actuator control of both clutches and the power source."""
 
     def __init__(self, cal: FirmwareCalibration, strategy: ShiftStrategy, coeffs: HinfCoefficients,
-                 estimation, tick_s: float):
+                 estimation: Estimation, tick_s: float):
         self.s = strategy
         self.dt = tick_s
         self.est = estimation

@@ -37,8 +37,14 @@ Per-tick code is allocation-free (ints, floats, preallocated lists).
 from __future__ import annotations
 
 
+from typing import TYPE_CHECKING
+
 from brdct_common.generated.dbc_values import DriverRequest
 from .strategy import PlausibilityLimits, ShiftStrategy
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .actuator_control import ClutchActuatorController
+    from .torque_observer import ClutchTorqueObserver
 
 FAULT_NONE = 0
 FAULT_INPUT_TIMEOUT = 1          # control-relevant frames invalid after having been valid
@@ -278,7 +284,7 @@ class FaultMonitor:
         if b or cnt[FAULT_FORCE_NOISY1 + k]:
             self._cond(FAULT_FORCE_NOISY1 + k, b)
 
-    def check_clutch(self, k: int, obs, ctrl, sensors_valid: bool, commanding: bool) -> None:
+    def check_clutch(self, k: int, obs: ClutchTorqueObserver, ctrl: ClutchActuatorController, sensors_valid: bool, commanding: bool) -> None:
         """Plausibility of clutch k (0/1) from its torque observer ``obs`` (updated this tick)
         and its actuator controller ``ctrl`` (last tick's loop state); ``commanding``: the
         actuator was under closed-loop control last tick (not in the safe state)."""
@@ -379,6 +385,8 @@ class FaultMonitor:
     def check_rx(self, rx, sensors_valid: bool, data_age_ticks: int) -> None:
         """Bus warnings from the receive-supervision counters (increase since the last tick) and
         the age of the sensor data (firmware tick minus BENCH_SENSORS.Tick, minus its minimum)."""
+        # rx (brdct_common.rx_monitor.RxMonitor, pure Python) stays unannotated: the compiled
+        # build reads a Python object's counters generically either way
         n = rx.lost
         act = self._active
         if act[WARN_RX_LOST] or act[WARN_RX_CRC] or act[WARN_RX_SEQUENCE] or act[WARN_RX_FLOOD] \
@@ -407,7 +415,7 @@ class FaultMonitor:
             if data_age_ticks - self._age_min > self.lim.late_ticks:
                 self._warn(WARN_RX_LATE)
 
-    def check_mu(self, obs, slipping: bool) -> None:
+    def check_mu(self, obs: ClutchTorqueObserver, slipping: bool) -> None:
         """Warning when the eq 14 mu of a slipping, loaded clutch departs from the eq 34 table."""
         if slipping and obs.N >= obs.N_min:
             # a pack without eq 14 has no deviation

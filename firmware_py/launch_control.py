@@ -46,8 +46,12 @@ as before. ``start`` and ``torque_target`` are allocation-free (plain floats).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from .reference_planner import SlipReferencePlanner
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .strategy import ShiftStrategy
 
 ROLLBACK_WHEEL_RAD_S = 0.05     # wheel speed below -this: rolling back (~1.5 cm/s), not sensor noise
 
@@ -55,7 +59,7 @@ ROLLBACK_WHEEL_RAD_S = 0.05     # wheel speed below -this: rolling back (~1.5 cm
 class LaunchController:
     """Clutch torque target of the launch clutch in LAUNCH [Nm]."""
 
-    def __init__(self, strategy, tick_s: float):
+    def __init__(self, strategy: ShiftStrategy, tick_s: float):
         la = strategy.launch
         self.dt = tick_s
         self.rate_max = la.torque_rate_max_Nm_per_s

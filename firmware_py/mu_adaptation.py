@@ -80,8 +80,14 @@ import json
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .calibration import FirmwareCalibration
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .actuator_control import ClutchActuatorController
+    from .pack_model import PackModel
+    from .tick_state import TickState
 
 SCHEMA = "brdct-mu-adaptation/1"
 
@@ -94,7 +100,9 @@ class MuAdaptation:
     """Per-clutch factor mu_true / mu_model, learned in slip phases; see the module docstring."""
 
     def __init__(self, cal: FirmwareCalibration, J_ps_kgm2: float, tick_s: float,
-                 controllers1: tuple, controllers2: tuple, pack1, pack2, accel_filter_w_rad_s: float):
+                 controllers1: tuple[ClutchActuatorController, ...],
+                 controllers2: tuple[ClutchActuatorController, ...], pack1: PackModel, pack2: PackModel,
+                 accel_filter_w_rad_s: float):
         c = cal.closed_loop
         self.variant = cal.variant
         self.enabled = c.enabled and c.mu_adapt_enabled
@@ -163,7 +171,7 @@ class MuAdaptation:
         self.loaded_from = ""
 
     # ------------------------------------------------------------------ per tick
-    def update(self, st, a_ps: float, active: bool) -> None:
+    def update(self, st: TickState, a_ps: float, active: bool) -> None:
         """One tick after the estimate stage. ``a_ps``: filtered PS acceleration [rad/s^2];
         ``active``: the robust controller is in effect (False in the tie-up experiment)."""
         self.active = active and self.enabled
@@ -303,7 +311,7 @@ class MuAdaptation:
         self.last_low1 = False
         self.last_low2 = False
 
-    def _observe_eq14(self, slip: float, t_eq15: float, mu_eq14: float, ctrl) -> float:
+    def _observe_eq14(self, slip: float, t_eq15: float, mu_eq14: float, ctrl: ClutchActuatorController) -> float:
         """Eq 14 while slipping and loaded; 0 when not observable."""
         if -self.min_slip < slip < self.min_slip:
             return 0.0
@@ -336,7 +344,7 @@ class MuAdaptation:
             return self.k_min
         return k
 
-    def _apply(self, ctrls: tuple, pack, k: float) -> None:
+    def _apply(self, ctrls: tuple[ClutchActuatorController, ...], pack: PackModel, k: float) -> None:
         for c in ctrls:
             c.mu_factor = k
         mu = k * ctrls[0].mu_model * (1.0 + ctrls[0].mu_model_error)

@@ -31,9 +31,12 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 from .calibration import BallRampPackCalibration, FirmwareCalibration, check_clutch_index
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .actuator_control import ClutchActuatorController
 
 
 class PackModel(ABC):
@@ -175,11 +178,11 @@ class PackModel(ABC):
         """Off-going torque the paper's tie-up release decision sees (sec 3.4) [Nm]."""
 
     @abstractmethod
-    def command_hold(self, ctrl, torque_Nm: float) -> None:
+    def command_hold(self, ctrl: ClutchActuatorController, torque_Nm: float) -> None:
         """Engaged clamp on ``ctrl`` (a ClutchActuatorController) for slip capacity torque_Nm."""
 
     @abstractmethod
-    def command_locked_ramp(self, ctrl, torque_Nm: float, margin: float) -> None:
+    def command_locked_ramp(self, ctrl: ClutchActuatorController, torque_Nm: float, margin: float) -> None:
         """Capacity ramp of a synchronised (locked) on-coming clutch to torque_Nm (down-shift)."""
 
     @abstractmethod
@@ -334,7 +337,7 @@ class BallRampPackModel(PackModel):
         """Sec 3.2: the BR-DCT releases on its eq-15 estimate."""
         return torque_estimate_Nm
 
-    def command_hold(self, ctrl, torque_Nm: float) -> None:
+    def command_hold(self, ctrl: ClutchActuatorController, torque_Nm: float) -> None:
         """The force-sensor target of ``hold_force`` (force loop at the calibration rate limit),
         never above the full clamp ``hold_closed_force_N`` (the lock-up's extra clamp, control.py)."""
         ctrl.set_force_rate_limit(0.0)
@@ -342,7 +345,7 @@ class BallRampPackModel(PackModel):
         cap = ctrl.g.hold_closed_force_N
         ctrl.set_force(f if f < cap else cap)
 
-    def command_locked_ramp(self, ctrl, torque_Nm: float, margin: float) -> None:
+    def command_locked_ramp(self, ctrl: ClutchActuatorController, torque_Nm: float, margin: float) -> None:
         """A locked clutch's eq 15 sees the transmitted torque, not the capacity: ramp the capacity
         by force (margin * T at mu_design_min, as in HOLD)."""
         ctrl.set_force_rate_limit(0.0)
@@ -423,11 +426,11 @@ class ConventionalPackModel(PackModel):
         release decision sees the PS-shaft torque balance."""
         return torque_balance_Nm
 
-    def command_hold(self, ctrl, torque_Nm: float) -> None:
+    def command_hold(self, ctrl: ClutchActuatorController, torque_Nm: float) -> None:
         """The eq-34 inverse for torque_Nm: a release-travel target (position/capacity clamp)."""
         ctrl.set_torque(torque_Nm)
 
-    def command_locked_ramp(self, ctrl, torque_Nm: float, margin: float) -> None:
+    def command_locked_ramp(self, ctrl: ClutchActuatorController, torque_Nm: float, margin: float) -> None:
         """The position model sets capacity directly: the torque target itself."""
         ctrl.set_torque(torque_Nm)
 

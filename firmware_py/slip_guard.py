@@ -40,8 +40,13 @@ Detection counts and the first detection time of each kind are kept for the logs
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .calibration import FirmwareCalibration
 from .phases import Phase
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .tick_state import TickState
 
 _PH_TP = int(Phase.TORQUE_PHASE)
 _PH_IP = int(Phase.INERTIA_PHASE)
@@ -77,7 +82,7 @@ class SlipGuard:
         self.first_flare_t = -1.0           # time of the first detection [s] (-1: none)
         self.first_tieup_t = -1.0
 
-    def update(self, st, a_ps: float, active: bool) -> None:
+    def update(self, st: TickState, a_ps: float, active: bool) -> None:
         """One tick after the estimate stage; ``a_ps``: filtered PS acceleration [rad/s^2];
         ``active`` False (tie-up experiment) clears all."""
         pout = st.pout

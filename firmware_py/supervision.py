@@ -6,6 +6,8 @@ show the status code (the safety code, else the held warning).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from brdct_common.rx_monitor import RxMonitor
 
 from .actuator_plausibility import ActuatorPlausibility
@@ -14,6 +16,10 @@ from .phases import Phase, PhaseLimits, PhaseMachine
 from .strategy import ShiftStrategy
 from .tick_state import TickState
 from .touch_point_adaptation import TouchPointAdaptation
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .control import Control
+    from .estimation import Estimation
 
 _PH_FAULT = int(Phase.FAULT_SAFE)
 _PH_NEUTRAL = int(Phase.NEUTRAL)
@@ -26,7 +32,8 @@ class Supervision:
     actuator controllers (last tick's loop state); ``update`` is the tick's supervise stage."""
 
     def __init__(self, strategy: ShiftStrategy, tick_s: float, limits: PhaseLimits | None,
-                 rx: RxMonitor, estimation, control, friction_mu_model: float):
+                 rx: RxMonitor, estimation: Estimation, control: Control,
+                 friction_mu_model: float):
         self.rx = rx
         self.est = estimation
         self.control = control

@@ -61,6 +61,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Iterable, cast
+
+if TYPE_CHECKING:    # annotations only: typed, the compiled build reads their fields natively
+    from .actuator_control import ClutchActuatorController
+    from .pack_model import BallRampPackModel, PackModel
+    from .torque_observer import ClutchTorqueObserver
 
 #: the defaults' pack coordinate: theta_BR of the BR-DCT, plate travel x_p = R_b tan(a) theta_BR
 #: (Table 2: R_b 91 mm, a 30 deg); ``for_pack`` converts them to another pack's coordinate
@@ -114,7 +120,7 @@ class TouchPointAdaptationLimits:
 class ClutchTouchPointEstimator:
     """Kiss-point estimate of one clutch from its torque observer (encoder + force)."""
 
-    def __init__(self, maps, mu_model: float, limits: TouchPointAdaptationLimits):
+    def __init__(self, maps: PackModel, mu_model: float, limits: TouchPointAdaptationLimits):
         self.maps = maps
         self.lim = limits
         self.q_touch_cal = maps.q_touch
@@ -137,7 +143,8 @@ class ClutchTouchPointEstimator:
         (ball ramp) or eq 10 with N = 0 (conventional)."""
         m = self.maps
         if self.ball_ramp:
-            return m.spring_force(q) * m.spring_arm(q) / m.force_arm(q)
+            b = cast("BallRampPackModel", m)
+            return b.spring_force(q) * b.spring_arm(q) / b.force_arm(q)
         return m.spring_force(q)
 
     def update(self, q: float, f_a: float) -> None:
@@ -180,7 +187,8 @@ class ClutchTouchPointEstimator:
         # travel the cushion needs for the threshold excess: N (R_b tan a - mu R_c) / K = excess
         # (ball ramp, eq 8 slipping); N = excess on the conventional pack (eq 10, no mu)
         if self.ball_ramp:
-            n_thr = lim.kiss_excess_N * m.force_arm(q) / (m.rb_tan - self.mu_model * m.R_c)
+            b = cast("BallRampPackModel", m)
+            n_thr = lim.kiss_excess_N * b.force_arm(q) / (b.rb_tan - self.mu_model * b.R_c)
         else:
             n_thr = lim.kiss_excess_N
         est = q_detect - m.compression_from_normal_force(n_thr) / m.compression_per_q
@@ -208,15 +216,18 @@ class TouchPointAdaptation:
     ``controllers1``/``controllers2``: the actuator controllers of each clutch (their cached
     touch travel ``x_touch`` is refreshed with the maps)."""
 
-    def __init__(self, obs1, obs2, controllers1, controllers2, mu_model: float,
+    def __init__(self, obs1: ClutchTorqueObserver, obs2: ClutchTorqueObserver,
+                 controllers1: Iterable[ClutchActuatorController],
+                 controllers2: Iterable[ClutchActuatorController], mu_model: float,
                  limits: TouchPointAdaptationLimits | None = None, enabled: bool = True):
         lim = limits or TouchPointAdaptationLimits().for_pack(obs1.maps.compression_per_q)
         # between shifts: the ball-ramp pack only (the conventional pack's step application was
         # never validated on the shift scenarios); in LAUNCH: both packs (update_launch)
         self.enabled = enabled and obs1.has_mu_free
         self.launch_enabled = enabled
-        self.obs = (obs1, obs2)
-        self.ctrls = (tuple(controllers1), tuple(controllers2))
+        self.obs: tuple[ClutchTorqueObserver, ClutchTorqueObserver] = (obs1, obs2)
+        self.ctrls: tuple[tuple[ClutchActuatorController, ...], tuple[ClutchActuatorController, ...]] = (
+            tuple(controllers1), tuple(controllers2))
         self.est = (ClutchTouchPointEstimator(obs1.maps, mu_model, lim),
                     ClutchTouchPointEstimator(obs2.maps, mu_model, lim))
         self.log: list = []
@@ -303,7 +314,7 @@ class TouchPointAdaptation:
             valid = (self._steady_s > lim.balance_settle_s and self.w_idle > 0.0
                      and w_ps > self.w_idle + lim.idle_margin_rad_s and t_model > lim.balance_min_model_Nm)
             # eq 15 with T_bal for T_c, solved for N
-            n_bal = o.N + (self.T_bal - t_model) / m.rb_tan
+            n_bal = o.N + (self.T_bal - t_model) / cast("BallRampPackModel", m).rb_tan
         else:
             # eq 10: the force sensor measures N + F_s; valid once the map claims contact
             valid = o.N > o.N_min
