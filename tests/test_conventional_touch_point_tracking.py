@@ -26,10 +26,11 @@ import math
 
 import pytest
 
+from firmware_py.actuator_control import ClutchActuatorController
 from firmware_py.calibration import default_calibration_path, load_calibration
 from firmware_py.fault_monitor import FAULT_PHASE_TIMEOUT, WARN_TOUCH_POINT
-from firmware_py.pack_model import make_pack_model
 from firmware_py.phases import Phase
+from firmware_py.torque_observer import ClutchTorqueObserver
 from firmware_py.touch_point_adaptation import TouchPointAdaptation
 
 DT = 5e-4
@@ -37,35 +38,32 @@ WEAR_XP = 0.21e-3          # plate travel of the campaign's default wear (0.84 m
 
 
 class _Obs:
-    """Torque-observer stand-in: the map's N at q, the real pack's F_a = N_true + F_s (eq 10)."""
+    """A real torque observer driven by hand: the map's N at q, the real pack's F_a = N_true +
+    F_s (eq 10). Real objects, not stand-ins: the compiled build checks the types it is given."""
 
-    def __init__(self, maps, q_true: float):
-        self.maps = maps
-        self.has_mu_free = maps.has_mu_free
-        self.N_min = 200.0
-        self.q_true = q_true
-        self.theta_br = 0.0
-        self.F_a = self.F_s = self.N = 0.0
+    def __init__(self, cal, k: int, q_shift: float):
+        self.obs = ClutchTorqueObserver(cal, k)
+        self.obs.N_min = 200.0
+        self.maps = self.obs.maps
+        self.q_true = self.maps.q_touch + q_shift
 
     def at(self, q: float, noise_N: float = 0.0) -> None:
         m = self.maps
+        o = self.obs
         d = m.compression_per_q * (q - self.q_true)
         n_true = d * (m.k1 + m.k3 * d * d) if d > 0.0 else 0.0
-        self.theta_br = q
-        self.F_s = m.spring_force(q)
-        self.F_a = n_true + self.F_s + noise_N
-        self.N = m.normal_force(q)
-
-
-class _Ctrl:
-    x_touch = 0.0
+        o.theta_br = q
+        o.F_s = m.spring_force(q)
+        o.F_a = n_true + o.F_s + noise_N
+        o.N = m.normal_force(q)
 
 
 def _setup(q_shift: float):
     cal = load_calibration(default_calibration_path("conventional"))
-    m1, m2 = make_pack_model(cal, 1), make_pack_model(cal, 2)
-    o1, o2 = _Obs(m1, m1.q_touch + q_shift), _Obs(m2, m2.q_touch + q_shift)
-    tpa = TouchPointAdaptation(o1, o2, (_Ctrl(),), (_Ctrl(),), cal.friction_model.mu_model)
+    o1, o2 = _Obs(cal, 1, q_shift), _Obs(cal, 2, q_shift)
+    tpa = TouchPointAdaptation(o1.obs, o2.obs, (ClutchActuatorController(cal, 1, observer=o1.obs),),
+                               (ClutchActuatorController(cal, 2, observer=o2.obs),),
+                               cal.friction_model.mu_model)
     for o in (o1, o2):
         o.at(0.0)
     return tpa, o1, o2
