@@ -9,21 +9,39 @@ stdout (or one error line and exit status 2), then reads fixed-size frame record
 It ignores SIGINT and SIGTERM: a Ctrl-C or a signal to the whole process group reaches the
 parent, whose exit path closes the pipe; and when the parent dies without closing it
 (SIGKILL), the end of the pipe still lets this process complete BLF and MF4. It first drops
-the real-time scheduling and CPU pinning it inherited from the parent (SCHED_OTHER, all CPUs),
-so it only uses CPU time the real-time loops leave.
+the real-time scheduling and CPU pinning it inherited from the parent (SCHED_IDLE, all CPUs),
+so it only uses CPU time the loops leave.
+
+It reads the pipe at most every ``PACE_S`` (unless a read filled its buffer: then it catches up
+at once). Reading as soon as data arrived woke it on every loop tick (5,100 reads in a 3.3 s
+lockstep up-shift; 2,000 a second in real time), each wake-up taking a CPU from the plant or
+the firmware for a few frames. Frames wait in the pipe meanwhile (1 MiB, ~13,000 frames: about
+a second of bus traffic), so pacing loses nothing, on the SIGKILL path included.
 """
 from __future__ import annotations
 
 import os
 import signal
 import sys
+import time
+
+#: least time between two reads of the pipe [s] (module docstring)
+PACE_S = 0.01
+#: a read of this many bytes is a full buffer: read again at once
+READ_BYTES = 1 << 20
 
 
 def _leave_realtime() -> None:
+    # SCHED_IDLE, not SCHED_OTHER: under SCHED_OTHER this process competes as an equal with a
+    # plant that runs under CFS, and in a lockstep run it took a CPU from the polling pair
+    policy = getattr(os, "SCHED_IDLE", os.SCHED_OTHER)
     try:
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        os.sched_setscheduler(0, policy, os.sched_param(0))
     except (AttributeError, OSError):
-        pass
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except (AttributeError, OSError):
+            pass
     try:
         os.sched_setaffinity(0, range(os.cpu_count() or 1))
     except (AttributeError, OSError, ValueError):
@@ -60,7 +78,7 @@ def main(argv: list) -> int:
     rest = b""
     try:
         while True:
-            chunk = os.read(fd, 1 << 20)
+            chunk = os.read(fd, READ_BYTES)
             if not chunk:
                 break
             data = rest + chunk if rest else chunk
@@ -70,6 +88,8 @@ def main(argv: list) -> int:
                 rec.record(msg, is_rx, ts)
             rec.write_pending()
             rest = data[whole:]
+            if len(chunk) < READ_BYTES:
+                time.sleep(PACE_S)          # let frames gather in the pipe (module docstring)
     finally:
         rec.close()
     if rest:
