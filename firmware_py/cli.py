@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import signal
 import sys
 from pathlib import Path
@@ -117,10 +118,18 @@ def main(argv=None) -> int:
                                                 config_files=config_files))
     if args.adaptation_file:
         ev = app.load_adaptation(args.adaptation_file)
-        proc.events.append({"t": 0.0, "tick": 0, **ev})
         if ev["status"] == "rejected":
-            print(f"brdct firmware: mu adaptation file rejected, starting from the calibration: {ev['error']}",
-                  file=sys.stderr)
+            # the shut-down saves a valid file over it: keep the rejected bytes for whoever
+            # looks into why (nothing is lost)
+            kept = Path(args.adaptation_file).with_name(Path(args.adaptation_file).name + ".rejected")
+            try:
+                shutil.copyfile(args.adaptation_file, kept)
+                ev["kept_as"] = str(kept)
+            except OSError as exc:
+                ev["kept_as"] = f"not kept: {exc.strerror}"
+            print(f"brdct firmware: mu adaptation file rejected, starting from the calibration "
+                  f"(kept as {ev['kept_as']}): {ev['error']}", file=sys.stderr)
+        proc.events.append({"t": 0.0, "tick": 0, **ev})
     from .diagnostics.uds_server import attach_diagnostics
     try:
         diag = attach_diagnostics(proc, dtc_file=args.dtc_file, security_file=args.security)
