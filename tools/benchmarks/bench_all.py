@@ -163,14 +163,17 @@ def inprocess_speed(stock_virtual: bool) -> float:
     return bench.tick * bench.plant.bench.tick_s / wall
 
 
-def two_process_speed(out: Path, spin_window_s: float | None = None) -> dict:
+def two_process_speed(out: Path, spin_window_s: float | None = None, record: bool = True) -> dict:
     """The plant's summary of one two-process lockstep run (speed_vs_realtime, wall_time_s,
     lockstep_wait_s, lockstep_spin, ticks). ``spin_window_s`` sets both processes' lockstep
-    poll window ($BRDCT_LOCKSTEP_SPIN_S; 0 = always sleep); None keeps the default."""
+    poll window ($BRDCT_LOCKSTEP_SPIN_S; 0 = always sleep); None keeps the default.
+    ``record`` False: the plant records no CAN log (no writer process: a third process on the
+    host's CPUs, docs/speed_notes.md)."""
     from brdct_common.lockstep_spin import ENV_WINDOW
     from tools.run.launcher import run_bench
     env = None if spin_window_s is None else {ENV_WINDOW: repr(float(spin_window_s))}
-    r = run_bench(SCENARIO, out, bus="brdct_unix", quiet=True, extra_env=env)
+    r = run_bench(SCENARIO, out, bus="brdct_unix", quiet=True, extra_env=env,
+                  extra_plant=None if record else ["--record", ""])
     plant = r.get("plant") or {}
     if not plant.get("success"):
         raise RuntimeError(f"two-process {SCENARIO}: {plant.get('reason') or r}")
@@ -258,6 +261,8 @@ def main(argv=None) -> int:
         split = inprocess_split()
         two = None if args.no_two_process else two_process_speed(Path(tmp) / "two-process")
         two_sleep = None if args.no_two_process else two_process_speed(Path(tmp) / "two-process-sleep", 0.0)
+        two_norec = None if args.no_two_process else two_process_speed(Path(tmp) / "two-process-norec",
+                                                                        record=False)
         ops = None if args.no_opcodes else opcodes_per_tick()
         pure = pure_firmware_tick() if build == "compiled" else None
     finally:
@@ -319,6 +324,8 @@ def main(argv=None) -> int:
              f" brdct_common.lockstep_spin)"),
             ("  projected with the application at 20 us", f"{two_proj:.2f}x real time", ">= 4x",
              f"mean tick - {app_excess * us:.1f} us"),
+            ("  the same without the plant's CAN log", f"{two_norec['speed_vs_realtime']:.2f}x real time", "",
+             "no writer process (--record ''): the recording's share of the figure above"),
         ]
     if ops is not None:
         total, fw = ops
