@@ -28,8 +28,8 @@ JOBS=${MUTATION_JOBS:-2}
 # that execute the mutated function)
 tests_for() {
     case "$1" in
-        firmware_py/phases.py) echo "tests/test_phases.py tests/test_phases_mutants.py" ;;
-        firmware_py/fault_monitor.py) echo "tests/test_fault_monitor.py tests/test_fault_monitor_mutants.py" ;;
+        firmware_py/phases.py) echo "tests/test_phases.py tests/test_phases_mutants.py tests/test_recovery_edge.py" ;;
+        firmware_py/fault_monitor.py) echo "tests/test_fault_monitor.py tests/test_fault_monitor_mutants.py tests/test_force_noise_priming.py" ;;
         firmware_py/actuator_plausibility.py) echo "tests/test_actuator_plausibility.py tests/test_actuator_slow_detection.py tests/test_actuator_plausibility_mutants.py" ;;
         brdct_common/e2e_state_machine.py) echo "tests/test_e2e_state_machine.py tests/test_e2e_state_machine_mutants.py" ;;
         *) return 1 ;;

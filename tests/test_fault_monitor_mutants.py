@@ -259,6 +259,24 @@ def test_sensors_first_valid_with_a_clamped_clutch_is_not_noise():
     assert f.latched == 0
 
 
+@pytest.mark.parametrize("k", [0, 1])
+def test_noise_measure_primes_on_exactly_the_first_two_readings(k):
+    """The first reading has no predecessor and the second no first difference: neither enters
+    the noise EWMA, whatever their values (exactly 0 after two readings 1500 N, 1510 N). The
+    third is the first counted, with the true second difference of the three readings:
+    |(F3 - F2) - (F2 - F1)| = |20 - 10| N, so the EWMA is noise_ewma_alpha x 10 N."""
+    f = _mon()
+    other = 100.0
+    for v in (1500.0, 1510.0):
+        f.update(True, 1000, 1000, v if k == 0 else other, v if k == 1 else other, 50.0, True)
+        f.finish_tick()
+        assert f._dF_ewma[k] == 0.0 and f.dF_ewma_max[k] == 0.0
+    f.update(True, 1000, 1000, 1530.0 if k == 0 else other, 1530.0 if k == 1 else other, 50.0, True)
+    f.finish_tick()
+    assert f._dF_ewma[k] == pytest.approx(LIM.noise_ewma_alpha * 10.0, rel=1e-12)
+    assert f.dF_ewma_max[k] == f._dF_ewma[k]
+
+
 # --- bus warnings ----------------------------------------------------------------------------
 def test_first_tick_with_zero_bus_counters_raises_no_bus_warning():
     """All receive counters 0 on the very first tick: nothing was lost, no warning."""
@@ -473,6 +491,50 @@ def test_seized_actuator_latches_on_its_first_tick(k):
     _tick(f, 2, reset=True)
     f.check_actuator_plausibility(k, False, False, 10)
     assert f.finish_tick() == 0
+
+
+# --- check_mu_low ----------------------------------------------------------------------------
+def _mu_tick(f, i, low1=False, low2=False, reset=False):
+    """One monitor tick with live sensors and the mu adaptation's low flags (supervision's order:
+    update, check_mu_low for both clutches, finish_tick)."""
+    f.reset_requested = reset
+    f.update(True, 1000, 1000, _noise(i), _noise(i + 3), 50.0, True)
+    f.check_mu_low(0, low1)
+    f.check_mu_low(1, low2)
+    return f.finish_tick()
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_mu_low_latches_on_its_first_tick_and_clears_with_the_condition(k):
+    """The mu adaptation's low flag is already debounced over slip episodes: FAULT_MU_LOW1/2
+    (35/36) latch on the first tick it is reported (no fault_debounce_s), only the flagged
+    clutch's code and FaultFlags bit; the condition ends with the flag (bit off) and RESET_FAULT
+    then recovers. Before, on nominal ticks, nothing."""
+    kw = {"low1": k == 0, "low2": k == 1}
+    f = _mon()
+    for i in range(3 * DEB):
+        assert _mu_tick(f, i) == 0
+    assert _mu_tick(f, 0, **kw) == fm.FAULT_MU_LOW1 + k
+    assert f.latched == fm.FAULT_MU_LOW1 + k and f.latched_at_tick == 3 * DEB + 1
+    assert f.flags == fm._BIT[fm.FAULT_MU_LOW1 + k]
+    assert f._active[fm.FAULT_MU_LOW1 + k] and not f._active[fm.FAULT_MU_LOW2 - k]
+    _mu_tick(f, 1)
+    assert f.flags == 0 and not f._active[fm.FAULT_MU_LOW1 + k]
+    assert _mu_tick(f, 2, reset=True) == 0 and f.latched == 0
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_mu_low_still_reported_refuses_reset_fault(k):
+    """While the low flag stays set the condition stays active: RESET_FAULT is refused (the code
+    stays latched) until the flag goes away."""
+    kw = {"low1": k == 0, "low2": k == 1}
+    f = _mon()
+    _mu_tick(f, 0, **kw)
+    for i in range(3):
+        assert _mu_tick(f, i, reset=True, **kw) == fm.FAULT_MU_LOW1 + k
+    assert f.flags == fm._BIT[fm.FAULT_MU_LOW1 + k]
+    _mu_tick(f, 0)
+    assert _mu_tick(f, 1, reset=True) == 0
 
 
 # --- check_clutch ----------------------------------------------------------------------------
