@@ -32,12 +32,15 @@ tests_for() {
         firmware_py/fault_monitor.py) echo "tests/test_fault_monitor.py tests/test_fault_monitor_mutants.py tests/test_force_noise_priming.py" ;;
         firmware_py/actuator_plausibility.py) echo "tests/test_actuator_plausibility.py tests/test_actuator_slow_detection.py tests/test_actuator_plausibility_mutants.py" ;;
         brdct_common/e2e_state_machine.py) echo "tests/test_e2e_state_machine.py tests/test_e2e_state_machine_mutants.py" ;;
+        brdct_common/rx_monitor.py) echo "tests/test_rx_monitor.py tests/test_e2e_state_machine.py tests/test_rx_monitor_mutants.py" ;;
+        brdct_common/e2e.py) echo "tests/test_e2e.py tests/test_codec_rx_paths.py" ;;
         *) return 1 ;;
     esac
 }
 if [ "$#" -gt 0 ]; then MODULES=("$@"); else
     MODULES=(firmware_py/actuator_plausibility.py firmware_py/fault_monitor.py
-             firmware_py/phases.py brdct_common/e2e_state_machine.py)
+             firmware_py/phases.py brdct_common/e2e_state_machine.py
+             brdct_common/rx_monitor.py brdct_common/e2e.py)
 fi
 for m in "${MODULES[@]}"; do
     [ -f "$m" ] || { echo "mutation.sh: no such module: $m" >&2; exit 2; }
