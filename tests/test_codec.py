@@ -43,6 +43,9 @@ def test_encode_matches_cantools_decode_within_half_lsb(name, data):
     codec = _sender_codec(name)
     for sig, v in values.items():
         codec.values[codec.index(sig)] = v
+    # the codebook is shared by this module's tests (test_clamping_and_nonfinite_values leaves
+    # its counts at 2 / 3): judge this encode by what it adds, so the test holds in any order
+    clamps, nonfinite = codec.clamp_count, codec.nonfinite_count
     msg = codec.encode()
     assert msg is codec.message and msg.data is codec.buffer
     assert msg.arbitration_id == message.frame_id and msg.dlc == message.length
@@ -55,7 +58,7 @@ def test_encode_matches_cantools_decode_within_half_lsb(name, data):
     if codec.e2e:
         assert decoded["Crc"] == codec.e2e_profile.reference_crc(msg.data)
         assert decoded["Counter"] == codec.tx_counter
-    assert codec.clamp_count == 0 and codec.nonfinite_count == 0
+    assert codec.clamp_count == clamps and codec.nonfinite_count == nonfinite
 
 
 @settings(max_examples=60, deadline=None)
