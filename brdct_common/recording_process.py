@@ -9,8 +9,8 @@ stdout (or one error line and exit status 2), then reads fixed-size frame record
 It ignores SIGINT and SIGTERM: a Ctrl-C or a signal to the whole process group reaches the
 parent, whose exit path closes the pipe; and when the parent dies without closing it
 (SIGKILL), the end of the pipe still lets this process complete BLF and MF4. It first drops
-the real-time scheduling and CPU pinning it inherited from the parent (SCHED_IDLE, all CPUs),
-so it only uses CPU time the loops leave.
+the real-time scheduling and CPU pinning it inherited from the parent (SCHED_OTHER, all CPUs),
+so it never preempts a real-time loop.
 
 It reads the pipe at most every ``PACE_S`` (unless a read filled its buffer: then it catches up
 at once). Reading as soon as data arrived woke it on every loop tick (5,100 reads in a 3.3 s
@@ -32,16 +32,12 @@ READ_BYTES = 1 << 20
 
 
 def _leave_realtime() -> None:
-    # SCHED_IDLE, not SCHED_OTHER: under SCHED_OTHER this process competes as an equal with a
-    # plant that runs under CFS, and in a lockstep run it took a CPU from the polling pair
-    policy = getattr(os, "SCHED_IDLE", os.SCHED_OTHER)
+    # SCHED_OTHER, not SCHED_IDLE: under SCHED_IDLE the writer starved behind a busy CPU (a CI
+    # run beside a CPU hog: its start-up imports did not finish within the 120 s the plant waits)
     try:
-        os.sched_setscheduler(0, policy, os.sched_param(0))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (AttributeError, OSError):
-        try:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        except (AttributeError, OSError):
-            pass
+        pass
     try:
         os.sched_setaffinity(0, range(os.cpu_count() or 1))
     except (AttributeError, OSError, ValueError):

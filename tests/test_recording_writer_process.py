@@ -131,14 +131,3 @@ def test_files_complete_when_the_recording_process_is_killed_or_interrupted(tmp_
         assert proc.stdout.read().strip() == "interrupted"
     _check_complete(tmp_path)
 
-
-@pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="no SCHED_IDLE on this platform")
-def test_writer_process_only_takes_cpu_the_loops_leave(tmp_path):
-    """The writer runs under SCHED_IDLE (set before it says ready, so the check does not race):
-    under SCHED_OTHER it competed as an equal with a plant under CFS and, in a lockstep run,
-    took a CPU from the polling firmware/plant pair."""
-    rec = CanRecorder(tmp_path, formats=("log",), channel="vcan0", time_offset_s=T0, writer="process")
-    try:
-        assert os.sched_getscheduler(rec._process.proc.pid) == os.SCHED_IDLE
-    finally:
-        rec.close()
