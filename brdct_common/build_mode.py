@@ -49,7 +49,7 @@ COMPILED_MODULES = tuple(f"firmware_py.{m}" for m in (
     "fault_monitor", "slip_guard", "pack_model", "tick_state", "frames",
     "disturbance_observer", "drive_torque_estimator", "offgoing_torque_estimator",
     "launch_control", "mu_adaptation", "reference_planner", "actuator_plausibility",
-    "touch_point_adaptation",
+    "touch_point_adaptation", "safe_state",
 )) + tuple(f"plant_sim.{m}" for m in (
     # the bench's physics step; its process loop, scenarios and recording stay pure (process.py
     # holds the bus and the recorder, whose types mypyc would need spelled out first)

@@ -29,6 +29,7 @@ from .launch_control import LaunchController
 from .mu_adaptation import MuAdaptation
 from .phases import ClutchRole, Phase, PsRole
 from .reference_planner import DriveTorqueReferencePlanner, SlipReferencePlanner
+from .safe_state import SeizedClutchHandDown
 from .shift_controller import HinfCoefficients, HinfShiftController
 from .slip_guard import SlipGuard
 from .strategy import ShiftStrategy
@@ -112,6 +113,7 @@ class Control:
         self.slip_plan = SlipReferencePlanner()
         self.td_plan = DriveTorqueReferencePlanner()
         self.launch = LaunchController(strategy, tick_s)      # LAUNCH: launch_control.py
+        self.hand_down = SeizedClutchHandDown(strategy.safe_state, strategy.J_ps, tick_s)   # FAULT_SAFE
         # strategy values the per-tick code reads (no attribute chains in the tick)
         self._hold_margin = strategy.hold_torque_margin
         self._hold_min = strategy.hold_torque_min_Nm
@@ -574,8 +576,13 @@ class Control:
 
     # --- power-source commands by role (PS_COMMANDS)
     def _ps_zero(self, st: TickState) -> None:
-        st.ps_mode = PS_MODE_TORQUE          # safe state: torque request zero
-        st.T_ps_cmd = 0.0
+        st.ps_mode = PS_MODE_TORQUE          # safe state: torque request zero ...
+        if st.pout.phase == _PH_FAULT:
+            # ... handed down along a clutch whose actuator is seized (safe_state.py)
+            st.T_ps_cmd = self.hand_down.step(st.pin, st.T_ps_cmd)
+        else:
+            self.hand_down.reset()
+            st.T_ps_cmd = 0.0
 
     def _ps_driver(self, st: TickState) -> None:
         st.ps_mode = PS_MODE_TORQUE

@@ -37,6 +37,22 @@ class PlausibilityLimits:
 
 
 @dataclass(frozen=True)
+class SafeStateStrategy:
+    """FAULT_SAFE with a clutch that cannot open (firmware_py/safe_state.py), from [safe_state] of
+    params/firmware_strategy.toml: firmware design choices, not measured. SI units."""
+    sync_tau_s: float               # slip decay time constant of the sync stage
+    sync_decel_min_rad_s2: float    # slip rate floor near lock (the clutch torque step at lock: J_ps x this)
+    sync_integral_s: float          # time constant of the slip-rate integral (estimate error)
+    sync_rate_filter_s: float       # first-order filter of the measured slip rate
+    lock_slip_rad_s: float          # |slip| below this for lock_ticks: locked
+    lock_ticks: int
+    sync_max_s: float               # longest sync before the hand-down starts anyway
+    ramp_s: float                   # hand-down duration (raised cosine)
+    torque_min_Nm: float            # seized clutch carrying less: request zero at once
+    estimate_margin: float          # the request stays within (1 + margin) x the clutch's torque estimate
+
+
+@dataclass(frozen=True)
 class LaunchStrategy:
     """Drive-away launch on the launch clutch (firmware_py/launch_control.py). SI units."""
     creep_torque_Nm: float          # launch clutch torque with the pedal at zero
@@ -85,6 +101,7 @@ class ShiftStrategy:
     fault_debounce_s: float
     plausibility: PlausibilityLimits
     launch: LaunchStrategy
+    safe_state: SafeStateStrategy
 
     @property
     def J_out(self) -> float:
@@ -150,4 +167,18 @@ def load_strategy(path: str | Path) -> ShiftStrategy:
         rollback_rate_max_Nm_per_s=la.positive("rollback_rate_max_Nm_per_s", maximum=5000.0),
         shuffle_damping_Nms_per_rad=la.nonnegative("shuffle_damping_Nms_per_rad", maximum=100.0))
     la.finish()
-    return ShiftStrategy(**dt, **sh, **ex, **fd, plausibility=PlausibilityLimits(**values), launch=launch)
+    ss = Section(data, src, "safe_state")
+    safe = SafeStateStrategy(
+        sync_tau_s=ss.positive("sync_tau_s", maximum=2.0),
+        sync_decel_min_rad_s2=ss.positive("sync_decel_min_rad_s2", maximum=1000.0),
+        sync_integral_s=ss.positive("sync_integral_s", maximum=2.0),
+        sync_rate_filter_s=ss.positive("sync_rate_filter_s", maximum=0.5),
+        lock_slip_rad_s=ss.positive("lock_slip_rad_s", maximum=50.0),
+        lock_ticks=ss.integer("lock_ticks", minimum=1, maximum=1000),
+        sync_max_s=ss.positive("sync_max_s", maximum=5.0),
+        ramp_s=ss.positive("ramp_s", maximum=5.0),
+        torque_min_Nm=ss.nonnegative("torque_min_Nm", maximum=100.0),
+        estimate_margin=ss.nonnegative("estimate_margin", maximum=2.0))
+    ss.finish()
+    return ShiftStrategy(**dt, **sh, **ex, **fd, plausibility=PlausibilityLimits(**values), launch=launch,
+                         safe_state=safe)

@@ -4,7 +4,10 @@ Every tick the safety invariants of the phase machine must hold on what the firm
 commands:
 
 1. FAULT_SAFE: both clutch roles OPEN, actuator drivers in retract (mode 0, current 0), PS in
-   torque mode with request 0;
+   torque mode with request 0 -- or, while a seized-actuator code is latched and the inputs are
+   valid, the hand-down along the clutch that cannot open (firmware_py/safe_state.py): of the
+   sign of that clutch's torque estimate at FAULT_SAFE entry, never above (1 + estimate_margin) x
+   the largest estimate since, and zero from entry + sync_max_s + ramp_s on;
 2. both clutches in capacity-holding roles only in TORQUE_PHASE;
 3. FAULT_SAFE is left only into NEUTRAL, with RESET_FAULT requested, no safety fault latched
    and valid inputs (the documented recovery);
@@ -12,10 +15,12 @@ commands:
 """
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, Phase as HypothesisPhase, given, settings, strategies as st
 
 from brdct_common.bus_faults import BusFaultInjector
 from firmware_py.phases import CAPACITY_ROLES, ClutchRole, Phase, PsRole
+from firmware_py.safe_state import seized_clutch
 from plant_sim.fault_injection import FAULT_KINDS, FaultEvent, campaign_scenario
 from plant_sim.scenarios import REQ_DOWNSHIFT, REQ_DRIVE, REQ_LAUNCH, REQ_NEUTRAL, REQ_NONE, REQ_RESET_FAULT, \
     REQ_UPSHIFT
@@ -58,6 +63,12 @@ def _run(events, actions) -> tuple[int, bool, bool]:
     prev = -1
     ticks = 0
     seen = left = False
+    ss = b.app.control.hand_down.cfg
+    hand_down_s = ss.sync_max_s + ss.ramp_s + 0.002
+    bound = 1.0 + ss.estimate_margin
+    t_entry = -1.0
+    sign = 0.0
+    T_est_max = 0.0
     try:
         while b.plant.bench.t < SIM_S and b.step():
             t = b.plant.bench.t
@@ -72,10 +83,21 @@ def _run(events, actions) -> tuple[int, bool, bool]:
             if ph == _FAULT:
                 assert p.clutch1_role == _OPEN and p.clutch2_role == _OPEN
                 assert p.ps_role == int(PsRole.ZERO)
-                assert a.i1_cmd == 0.0 and a.i2_cmd == 0.0 and a.T_ps_cmd == 0.0
+                assert a.i1_cmd == 0.0 and a.i2_cmd == 0.0
+                k = seized_clutch(a.pin.fault_code)
+                T_est = (a.pin.T_c1_est if k == 1 else a.pin.T_c2_est) if k else 0.0
+                if prev != _FAULT:
+                    t_entry, sign, T_est_max = t, (1.0 if T_est > 0.0 else -1.0), 0.0
+                T_est_max = max(T_est_max, abs(T_est))
+                T_ps = a.T_ps_cmd
+                if k == 0 or not a.pin.inputs_valid or t - t_entry > hand_down_s:
+                    assert T_ps == 0.0, (t, a.pin.fault_code, T_ps)
+                else:
+                    assert T_ps * sign >= 0.0 and abs(T_ps) <= bound * T_est_max + 1e-9, (t, T_ps, T_est_max)
                 io = b.app.frames
                 cmd = io.c_cmd.values
-                assert cmd[io.o_m1] == 0.0 and cmd[io.o_m2] == 0.0 and cmd[io.o_pst] == 0.0
+                assert cmd[io.o_m1] == 0.0 and cmd[io.o_m2] == 0.0
+                assert cmd[io.o_pst] == pytest.approx(T_ps, abs=0.02)   # sent as requested (DBC LSB)
             if p.clutch1_role in _CAP and p.clutch2_role in _CAP:
                 assert ph == _TP, (Phase(ph).name, p.clutch1_role, p.clutch2_role)
             seen |= ph == _FAULT

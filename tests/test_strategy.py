@@ -23,6 +23,9 @@ def test_shipped_strategy_loads_and_matches_the_bench_drivetrain():
     ("mu_deviation = 0.12", "mu_deviation = 0.12\nmu_devation = 0.1", "[plausibility].mu_devation: unknown parameter"),
     ("torque_phase_ramp_s = 0.30", "torque_phase_ramp_s = 2.0", "[shift].torque_phase_ramp_s: must be <= 0.9"),
     ("r1 = 3.786", "r1 = 1.0", "[drivetrain].r1: gear 1 must have the larger overall ratio"),
+    ("lock_ticks = 10", "lock_ticks = 0", "[safe_state].lock_ticks: must be >= 1"),
+    ("ramp_s = 0.5", "ramp_s = -0.5", "[safe_state].ramp_s: must be > 0.0"),
+    ("sync_tau_s = 0.08", "", "[safe_state].sync_tau_s: missing"),
 ])
 def test_bad_strategy_names_the_field(tmp_path, old, new, expected):
     text = DEFAULT_STRATEGY.read_text()

@@ -199,6 +199,12 @@ def start_campaign_bench(events, variant: str = "brdct", observe_s: float = 0.4,
     return b
 
 
+#: a seized actuator's row is watched until the safe state's PS hand-down along the clutch that
+#: cannot open has ended (firmware_py/safe_state.py: sync <= 0.4 s, then a 0.5 s ramp), so that
+#: its drive-line response and the final "PS request 0" are judged, not cut off
+OBSERVE_SEIZED_S = 1.2
+
+
 def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0.4,
              delay_s: float | None = None, value: float | None = None,
              mu_model_error: float = 0.0) -> CampaignRow:
@@ -220,6 +226,8 @@ def run_case(case: str, phase: str, variant: str = "brdct", observe_s: float = 0
         ev.delay_s = delay_s
     if value is not None:
         ev.value = value
+    if case == "actuator_stall":
+        observe_s = max(observe_s, OBSERVE_SEIZED_S)
     b = start_campaign_bench([ev], variant, observe_s=observe_s, recover=case == "bus_off",
                              mu_model_error=mu_model_error)
     sched = b.plant.fault_schedule
