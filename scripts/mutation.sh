@@ -33,7 +33,7 @@ tests_for() {
         firmware_py/actuator_plausibility.py) echo "tests/test_actuator_plausibility.py tests/test_actuator_slow_detection.py tests/test_actuator_plausibility_mutants.py" ;;
         brdct_common/e2e_state_machine.py) echo "tests/test_e2e_state_machine.py tests/test_e2e_state_machine_mutants.py" ;;
         brdct_common/rx_monitor.py) echo "tests/test_rx_monitor.py tests/test_e2e_state_machine.py tests/test_rx_monitor_mutants.py" ;;
-        brdct_common/e2e.py) echo "tests/test_e2e.py tests/test_codec_rx_paths.py" ;;
+        brdct_common/e2e.py) echo "tests/test_e2e.py tests/test_codec_rx_paths.py tests/test_codec.py tests/test_e2e_mutants.py" ;;
         *) return 1 ;;
     esac
 }
