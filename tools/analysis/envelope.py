@@ -83,6 +83,13 @@ def _fault_names() -> dict:
 def run_cell(task: dict) -> dict:
     """One grid cell in lockstep, in this process; returns its row. Never raises for a failed
     run (``completed`` False, ``reason`` says why). Module level: spawn workers pickle it."""
+    return run_cell_from(task, None)[0]
+
+
+def run_cell_from(task: dict, start_doc) -> tuple[dict, dict | None]:
+    """:func:`run_cell` from the mu adaptation document ``start_doc`` (None: the calibration's
+    factors), as a TCU restarted with that persisted adaptation file would start; returns the row
+    and the adaptation document the run ended with (None if the run broke before it)."""
     from firmware_py.phases import AbortReason
     from tools.analysis.experiments import peak_jerk, vehicle_jerk
 
@@ -94,8 +101,9 @@ def run_cell(task: dict) -> dict:
                shift_time_s=None,
                mu_phys_shift_start=None, sim_time_s=None)
     t0 = time.perf_counter()
+    end_doc = None
     try:
-        doc = None
+        doc = start_doc
         for _ in range(learned):
             doc = _learning_run(task, doc)
         b = _cell_bench(task, doc)
@@ -128,6 +136,7 @@ def run_cell(task: dict) -> dict:
             pout = b.app.state.pout
             code = int(b.plant.fw.fault_code) if b.plant.fw.valid else 0
             abort = int(pout.last_abort_reason)
+            end_doc = ad.document()
         finally:
             b.close()
         row["completed"] = bool(summary["success"])
@@ -154,7 +163,7 @@ def run_cell(task: dict) -> dict:
     except Exception as exc:  # a broken cell is a result of the envelope, not its end
         row["reason"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0
-    return row
+    return row, end_doc
 
 
 def _cell_bench(task: dict, doc):
