@@ -116,14 +116,15 @@ def main(argv=None) -> int:
     proc = TcuProcess(app, node, FirmwareConfig(clock=args.clock, out_dir=out,
                                                 lockstep_timeout_s=args.peer_timeout,
                                                 config_files=config_files))
-    if args.adaptation_file:
-        ev = app.load_adaptation(args.adaptation_file)
+    adaptation = Path(args.adaptation_file) if args.adaptation_file else None
+    if adaptation is not None:
+        ev = app.load_adaptation(adaptation)
         if ev["status"] == "rejected":
             # the shut-down saves a valid file over it: keep the rejected bytes for whoever
             # looks into why (nothing is lost)
-            kept = Path(args.adaptation_file).with_name(Path(args.adaptation_file).name + ".rejected")
+            kept = adaptation.with_name(adaptation.name + ".rejected")
             try:
-                shutil.copyfile(args.adaptation_file, kept)
+                shutil.copyfile(adaptation, kept)
                 ev["kept_as"] = str(kept)
             except OSError as exc:
                 ev["kept_as"] = f"not kept: {exc.strerror}"
@@ -171,11 +172,11 @@ def main(argv=None) -> int:
         if xcp is not None:
             xcp.close()
         node.close()
-    if args.adaptation_file:
+    if adaptation is not None:
         try:
-            app.save_adaptation(args.adaptation_file)
+            app.save_adaptation(adaptation)
         except OSError as exc:
-            print(f"brdct firmware: cannot write {args.adaptation_file}: {exc.strerror}", file=sys.stderr)
+            print(f"brdct firmware: cannot write {adaptation}: {exc.strerror}", file=sys.stderr)
     if out is not None:    # the diagnostic server's counters beside the firmware summary
         (out / "diagnostics_summary.json").write_text(json.dumps(diag.summary(), indent=2))
         if xcp is not None:

@@ -65,6 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--disk-temp-c", type=float, default=None, metavar="T",
                     help="facing temperature of both clutches at the start [degC] (default: 80 for "
                          "upshift-validation and tieup, the bench ambient otherwise)")
+    ap.add_argument("--adaptation-file", default=None, metavar="PATH",
+                    help="the firmware's persisted mu adaptation (JSON): loaded at start-up if it "
+                         "exists (a corrupt file: the calibration's factors, the file kept as "
+                         "PATH.rejected), written at the end; carries what one run learned into the next")
     ap.add_argument("--no-report", action="store_true", help="skip the report after the run")
     ap.add_argument("--quiet", action="store_true")
     return ap
@@ -90,6 +94,18 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"brdct bench: {exc}", file=sys.stderr)
         return 2
+    adaptation = None
+    if args.adaptation_file:
+        adaptation = Path(args.adaptation_file).resolve()
+        if not adaptation.parent.is_dir():
+            print(f"brdct bench: --adaptation-file {args.adaptation_file}: directory "
+                  f"{adaptation.parent} does not exist (the firmware writes the file at the end)",
+                  file=sys.stderr)
+            return 2
+        if adaptation.is_dir():
+            print(f"brdct bench: --adaptation-file {args.adaptation_file}: is a directory, not a file",
+                  file=sys.stderr)
+            return 2
     out = Path(args.out or f"out/{args.scenario}-{args.variant}")
     problem = prepare_output_dir(out)
     if problem:
@@ -133,6 +149,8 @@ def main(argv=None) -> int:
     if args.disk_temp_c is not None:
         extra_p += ["--disk-temp-c", repr(args.disk_temp_c)]
     extra_f = ["--calibration", args.calibration] if args.calibration else []
+    if adaptation is not None:
+        extra_f += ["--adaptation-file", str(adaptation)]
     result = run_bench(args.scenario, out, bus=iface, channel=ch, clock=args.clock,
                        variant=args.variant, quiet=args.quiet, extra_plant=extra_p, extra_firmware=extra_f)
     try:
