@@ -15,13 +15,25 @@ hash to what the manifest recorded, and the build must be for this interpreter. 
 CompiledBuildError (an ImportError) naming the file and the command that rebuilds; it never falls back to pure Python
 silently, since a benchmark or a bench run would then report the wrong thing.
 
-Only the packages of :data:`COMPILED_PACKAGES` are redirected (the firmware and the plant's physics
-step; the two processes choose alike, as they inherit the variable): each ``__path__`` gets the build directory in front,
+Only the packages of :data:`COMPILED_PACKAGES` are redirected (the firmware, the plant's physics
+step and brdct_common's receive supervision; the two processes choose alike, as they inherit the
+variable): each ``__path__`` gets the build directory in front,
 where the import system finds the extension modules before the sources (extension modules
 come first in a path entry's loaders); the modules not compiled (calibration, application,
-shift_controller, ...) still load from the sources, so their ``__file__``-relative files
-(params, generated coefficients) are found as before. ``brdct_common`` stays pure: raw bus
-input goes through rx_monitor, whose compiled form raises TypeError on a frame without data.
+shift_controller, codec, can_node, ...) still load from the sources, so their ``__file__``-relative files
+(params, generated coefficients) are found as before.
+
+``brdct_common`` holds this module, so its ``__init__`` calls :func:`select_deferred`, not
+:func:`select`: a refused build must not make ``brdct_common.build_mode`` unimportable (the CLI
+reports the refusal in one line with CompiledBuildError, and ``brdct compile`` must still be able
+to rebuild with BRDCT_COMPILED=1 set). The refusal moves to the import of each compiled
+``brdct_common`` module instead, which raises the same CompiledBuildError; firmware_py and
+plant_sim refuse at their own import as before. This module itself is never compiled (it is
+what decides whether compiled modules load) and imports nothing of the project.
+
+In the compiled rx_monitor a frame whose ``data`` is None (raw bus input) is handled as before (a
+bad length, an ERROR for its E2E_SM): ``process`` reads ``msg.data`` with ``getattr`` into a variable
+typed ``object``, so mypyc inserts no bytearray check (tests/test_rx_monitor.py).
 """
 from __future__ import annotations
 
@@ -43,7 +55,10 @@ class CompiledBuildError(ImportError):
 
 # the tick-path modules mypyc compiles (docs/speed_notes.md says why the others are not):
 # application (soft_reset re-runs __init__; benchmarks replace app.tick on the instance),
-# shift_controller (its H-inf kernels are generated with exec, which mypyc does not see)
+# shift_controller (its H-inf kernels are generated with exec, which mypyc does not see);
+# in brdct_common: codec (exec-generated kernels), can_node (a RuntimeError subclass), e2e.py
+# (exec-generated CRCs, a method replaced per instance, 4 mypy errors; its per-frame CRC runs
+# inside the codec's generated code anyway), build_mode (this module: decides what loads)
 COMPILED_MODULES = tuple(f"firmware_py.{m}" for m in (
     "estimation", "supervision", "control", "actuator_control", "torque_observer", "phases",
     "fault_monitor", "slip_guard", "pack_model", "tick_state", "frames",
@@ -54,11 +69,14 @@ COMPILED_MODULES = tuple(f"firmware_py.{m}" for m in (
     # the bench's physics step; its process loop, scenarios and recording stay pure (process.py
     # holds the bus and the recorder, whose types mypyc would need spelled out first)
     "bench", "friction", "clutch_pack", "thermal", "sensors", "power_source", "clutch_capacity",
+)) + tuple(f"brdct_common.{m}" for m in (
+    # the receive supervision every received frame goes through (per frame, both nodes)
+    "rx_monitor", "e2e_state_machine",
 ))
 # the packages whose sources mypyc reads; a change in any of them makes a build stale
 SOURCE_PACKAGES = ("firmware_py", "brdct_common", "plant_sim")
 # the packages a compiled build redirects (each calls select() from its __init__)
-COMPILED_PACKAGES = ("firmware_py", "plant_sim")
+COMPILED_PACKAGES = ("firmware_py", "plant_sim", "brdct_common")
 
 # where in a build mypyc's shared runtime library goes (the only directory put on sys.path)
 SHARED_DIR = "_mypyc_shared"
@@ -164,6 +182,33 @@ def select(package_path: list[str], package: str = "firmware_py",
         sys.path.insert(0, shared)
     package_path.insert(0, str(build_dir / package))
     return "compiled"
+
+
+class _RefusedBuild:
+    """A meta path finder that refuses the compiled modules of a package whose build was refused
+    (:func:`select_deferred`): importing one raises the refusal instead of loading its source."""
+
+    def __init__(self, names: frozenset[str], error: CompiledBuildError):
+        self.names = names
+        self.error = error
+
+    def find_spec(self, fullname: str, path: object = None, target: object = None) -> None:
+        if fullname in self.names:
+            raise CompiledBuildError(str(self.error))
+        return None
+
+
+def select_deferred(package_path: list[str], package: str = "brdct_common",
+                    environ: dict[str, str] | os._Environ[str] = os.environ) -> str:
+    """:func:`select` for the package that holds this module (module docstring): a refused build
+    does not fail the package's import; the import of each of its compiled modules raises the
+    refusal instead. The mode chosen: "pure", "compiled" or "refused"."""
+    try:
+        return select(package_path, package, environ)
+    except CompiledBuildError as e:
+        names = frozenset(m for m in COMPILED_MODULES if m.partition(".")[0] == package)
+        sys.meta_path.insert(0, _RefusedBuild(names, e))
+        return "refused"
 
 
 def module_is_compiled(module: object) -> bool:

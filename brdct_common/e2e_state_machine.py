@@ -27,6 +27,11 @@ list of small ints, the counts are kept incrementally.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from brdct_common.dbc import E2EConfig
+
 # E2E_PCheckStatusType (profile-independent check status), AUTOSAR values
 P_OK = 0x00
 P_REPEATED = 0x01
@@ -50,7 +55,8 @@ SM_SEVERITY = {SM_VALID: 0, SM_INIT: 1, SM_NODATA: 2, SM_DEINIT: 3, SM_INVALID: 
 
 class E2EStateMachine:
     """E2E_SM of one message; ``config`` is a :class:`brdct_common.dbc.E2EConfig` (or any
-    object with its window_size / min_ok_* / max_error_* fields).
+    object with its window_size / min_ok_* / max_error_* fields: E2EConfig is not a compiled
+    class, so the compiled build does not check its type either; only the fields are read).
 
     Attributes: state (SM_*), ok_count, error_count, window (list of P_* statuses),
     window_top (next slot), transitions (number of state changes, for diagnostics).
@@ -60,7 +66,7 @@ class E2EStateMachine:
                  "min_ok_invalid", "max_error_invalid", "window", "window_top", "ok_count",
                  "error_count", "state", "transitions")
 
-    def __init__(self, config):
+    def __init__(self, config: E2EConfig):
         self.window_size = int(config.window_size)
         if self.window_size < 1:
             raise ValueError(f"E2E_SM window size {config.window_size} must be >= 1")

@@ -56,6 +56,8 @@ Per-frame processing is allocation-free: plain int/float attributes on prealloca
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import can
 
 from brdct_common.codec import (Codebook, MessageCodec, DECODE_OK, DECODE_BAD_LENGTH,
@@ -201,7 +203,11 @@ class RxMonitor(_Counters):
         last_rx_s = state.last_rx_s
         if state.fresh and now_s - last_rx_s > timeout_s:
             self._timeout(state)
-        data = msg.data
+        # read untyped: raw bus input may carry no payload (None). In the compiled build (brdct
+        # compile) a plain ``msg.data`` is checked against python-can's declared bytearray as it
+        # is read, and a None raised mypyc's TypeError instead of counting a bad length
+        # (tests/test_rx_monitor.py, test_unknown_message_name_and_a_frame_without_data)
+        data: object = getattr(msg, "data")
         if data is None:
             rc = DECODE_BAD_LENGTH
         else:
@@ -310,7 +316,7 @@ class RxMonitor(_Counters):
                 worst = sm.state
         return worst
 
-    def all_valid(self, indices) -> bool:
+    def all_valid(self, indices: Iterable[int]) -> bool:
         """True if every message at the (preallocated) ``indices`` of :attr:`states` is valid."""
         states = self.states
         for i in indices:

@@ -385,8 +385,9 @@ class FaultMonitor:
     def check_rx(self, rx, sensors_valid: bool, data_age_ticks: int) -> None:
         """Bus warnings from the receive-supervision counters (increase since the last tick) and
         the age of the sensor data (firmware tick minus BENCH_SENSORS.Tick, minus its minimum)."""
-        # rx (brdct_common.rx_monitor.RxMonitor, pure Python) stays unannotated: the compiled
-        # build reads a Python object's counters generically either way
+        # rx (brdct_common.rx_monitor.RxMonitor) stays unannotated: tests drive this check with
+        # stand-ins carrying its counters, which a compiled RxMonitor parameter would refuse;
+        # five generic reads a tick
         n = rx.lost
         act = self._active
         if act[WARN_RX_LOST] or act[WARN_RX_CRC] or act[WARN_RX_SEQUENCE] or act[WARN_RX_FLOOD] \

@@ -128,6 +128,35 @@ def test_the_cli_refuses_a_stale_build_in_one_line(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_refused_build_keeps_brdct_common_importable_but_not_its_compiled_modules(tmp_path):
+    """brdct_common holds build_mode, so a refused build must not fail `import brdct_common`:
+    the CLI needs CompiledBuildError to report it in one line, and `brdct compile` must be able
+    to rebuild with BRDCT_COMPILED=1 still set. Its compiled modules (rx_monitor, ...) refuse to
+    load instead of loading their sources; its other modules and the stdlib ones load."""
+    d = _fake_build(tmp_path / "b", sources={"brdct_common/rx_monitor.py": "0" * 64})
+    env = dict(os.environ, BRDCT_COMPILED="1", BRDCT_COMPILED_DIR=str(d))
+    compiled = [m for m in build_mode.COMPILED_MODULES if m.startswith("brdct_common.")]
+    assert "brdct_common.rx_monitor" in compiled and "brdct_common.build_mode" not in compiled
+    code = ("import brdct_common, brdct_common.build_mode as bm, brdct_common.codec, json\n"
+            "print(brdct_common.MODE)\n"
+            "for name in %r + ['firmware_py', 'plant_sim']:\n"
+            "    try:\n"
+            "        __import__(name)\n"
+            "        print(name, 'loaded')\n"
+            "    except bm.CompiledBuildError as e:\n"
+            "        print(name, 'refused', 'stale' in str(e) and 'rx_monitor.py' in str(e))\n"
+            % compiled)
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0] == "refused"
+    assert lines[1:] == [f"{m} refused True" for m in compiled + ["firmware_py", "plant_sim"]]
+    r = subprocess.run([sys.executable, "-m", "tools.cli.brdct", "compile", "--check"],
+                       cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "stale" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
 @pytest.mark.slow
 def test_compiled_tick_is_bit_identical_to_pure_python(tmp_path):
     """Build with mypyc, then: the eight in-process runs record identical digests pure and

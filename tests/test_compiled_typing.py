@@ -20,8 +20,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 #: (module, function, parameter): why it stays ``Any``
 UNTYPED_ON_PURPOSE = {
-    # a Python object either way (brdct_common stays pure); tests pass stand-ins with its counters
-    ("firmware_py.fault_monitor", "check_rx", "rx"): "RxMonitor is not compiled",
+    # tests pass stand-ins with its counters (a compiled RxMonitor parameter would refuse them)
+    ("firmware_py.fault_monitor", "check_rx", "rx"): "tests pass RxMonitor stand-ins",
     # start-up only: binds methods by name over any enum
     ("firmware_py.control", "_bind_table", "obj"): "start-up, getattr by name",
     ("firmware_py.control", "_bind_table", "enum"): "start-up, any IntEnum",
