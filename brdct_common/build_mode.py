@@ -16,7 +16,7 @@ CompiledBuildError (an ImportError) naming the file and the command that rebuild
 silently, since a benchmark or a bench run would then report the wrong thing.
 
 Only the packages of :data:`COMPILED_PACKAGES` are redirected (the firmware, the plant's physics
-step and brdct_common's receive supervision; the two processes choose alike, as they inherit the
+step and process loop, and brdct_common's receive supervision; the two processes choose alike, as they inherit the
 variable): each ``__path__`` gets the build directory in front,
 where the import system finds the extension modules before the sources (extension modules
 come first in a path entry's loaders); the modules not compiled (calibration, application,
@@ -66,9 +66,10 @@ COMPILED_MODULES = tuple(f"firmware_py.{m}" for m in (
     "launch_control", "mu_adaptation", "reference_planner", "actuator_plausibility",
     "touch_point_adaptation",
 )) + tuple(f"plant_sim.{m}" for m in (
-    # the bench's physics step; its process loop, scenarios and recording stay pure (process.py
-    # holds the bus and the recorder, whose types mypyc would need spelled out first)
+    # the bench's physics step and its process loop (process.py: frames, commands, truth row);
+    # the scenarios (per-run scripts) and the recording (brdct_common.recording) stay pure
     "bench", "friction", "clutch_pack", "thermal", "sensors", "power_source", "clutch_capacity",
+    "process",
 )) + tuple(f"brdct_common.{m}" for m in (
     # the receive supervision every received frame goes through (per frame, both nodes)
     "rx_monitor", "e2e_state_machine",

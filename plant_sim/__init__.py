@@ -1,7 +1,7 @@
 """plant_sim package.
 
 ``MODE`` is "pure" or "compiled": which build of the physics step (bench.py and the models it
-calls) this process runs; BRDCT_COMPILED=1 selects the mypyc build of ``brdct compile``, as for
+calls) and of the process loop (process.py) this process runs; BRDCT_COMPILED=1 selects the mypyc build of ``brdct compile``, as for
 the firmware (brdct_common/build_mode.py).
 """
 from brdct_common.build_mode import select as _select

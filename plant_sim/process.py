@@ -14,6 +14,7 @@ import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Callable
 
 from brdct_common.can_node import CanNode, LockstepTimeout
 from brdct_common.clock import DeadlineMonitor, LockstepClock, RealTimeClock
@@ -92,12 +93,14 @@ class PlantProcess:
                                        "C1_MuEst", "C2_MuEst")]
         self.ix_gear = (self.c_gear.index("Shaft1_Preselect"), self.c_gear.index("Shaft2_Preselect"))
         self._t_c0 = 0.0
-        self._deferred_t = None        # time of a truth row whose state part is still to record
+        # time of a truth row whose state part is still to record
+        self._deferred_t: float | None = None
         self.t_wall0 = 0.0
-        self.truth = None
+        self.truth: SignalRecorder | None = None
         if config.out_dir is not None and config.record_truth:
-            self.truth = SignalRecorder(Path(config.out_dir) / "plant_truth.csv", TRUTH_COLUMNS)
-            node.idle_work.append(self.truth.write_pending)   # rows formatted in the slack
+            truth = SignalRecorder(Path(config.out_dir) / "plant_truth.csv", TRUTH_COLUMNS)
+            self.truth = truth
+            node.idle_work.append(truth.write_pending)   # rows formatted in the slack
         self.gear_rejects = 0
         self.lockstep_wait_s = 0.0     # wall time waiting for the firmware's answer (lockstep run)
         # real time: ticks late enough for the firmware to see its inputs time out (1.5 ms DBC
@@ -232,7 +235,9 @@ class PlantProcess:
         """The truth row's sensor columns: this tick's samples (begin_tick), which the next
         begin_tick overwrites."""
         s = self.sensors
-        r = self.truth.row
+        truth = self.truth
+        assert truth is not None      # the callers check (only a recording plant records)
+        r = truth.row
         f_true = s.force_true
         lev = self.bench.pack.p.force_sensor_lever
         r[16] = f_true[0] * lev
@@ -244,6 +249,7 @@ class PlantProcess:
         """The rest of the truth row (bench state after the step, the firmware's last status)
         and the append. Valid until the next step / the next drain of the firmware's frames."""
         truth = self.truth
+        assert truth is not None      # the callers check (only a recording plant records)
         b = self.bench
         r = truth.row          # C doubles, TRUTH_COLUMNS order; filled in place (no tuple per tick)
         fv = self.c_fw.values
@@ -332,7 +338,7 @@ class PlantProcess:
             self._deferred_t = None
             self._record_state(t)
 
-    def run(self, progress=None) -> dict:
+    def run(self, progress: Callable[[float, Scenario], object] | None = None) -> dict:
         """Run the scenario to its end; returns a summary dict. Always flushes recordings."""
         lockstep = self.cfg.clock == "lockstep"
         clock = LockstepClock(self.bench.tick_s) if lockstep else RealTimeClock(self.bench.tick_s)
@@ -403,7 +409,7 @@ class PlantProcess:
         self.scenario.start(self.bench)
         self.mode = PLANT_RUNNING
 
-    def finish(self, tick: int, error, wall: float) -> dict:
+    def finish(self, tick: int, error: str | None, wall: float) -> dict:
         """Summary of the run (also written to plant_summary.json)."""
         b = self.bench
         node = self.node
@@ -411,6 +417,10 @@ class PlantProcess:
             self.truth.close()
         self.mode = PLANT_FINISHED if error is None else PLANT_FAULT
         rx = node.rx
+        # the bus's recorder and the bench's variation are optional, of any class (a bus
+        # without a recorder, a bench without a variation): read untyped
+        recorder: Any = getattr(node.bus, "recorder", None)
+        variation: Any = b.params.variation
         summary = self.scenario.summary()
         summary.update({
             "variant": b.variant, "clock": self.cfg.clock, "sim_time_s": b.t, "ticks": tick,
@@ -422,9 +432,8 @@ class PlantProcess:
             "lockstep_spin": node.spin.summary(),
             "error": error,
             # CAN log timestamps are this Unix time + simulated time (brdct_common.recording)
-            "can_log_time_origin_unix_s": getattr(getattr(node.bus, "recorder", None), "time_offset_s", None),
-            "can_recorder": (node.bus.recorder.stats() if hasattr(getattr(node.bus, "recorder", None), "stats")
-                             else None),
+            "can_log_time_origin_unix_s": getattr(recorder, "time_offset_s", None),
+            "can_recorder": recorder.stats() if hasattr(recorder, "stats") else None,
             "plant_rx": {"accepted": rx.accepted, "lost": rx.lost, "repeated": rx.repeated,
                          "out_of_order": rx.out_of_order, "crc_error": rx.crc_error,
                          "bad_length": rx.bad_length, "out_of_range": rx.out_of_range,
@@ -435,7 +444,7 @@ class PlantProcess:
             "plant_stalls": self.stalls.summary(),
             "plant_rx_gaps": rx.gap_summary(),
             "params_source": b.params.source, "params_sha256": b.params.sha256,
-            "bench_variation": (b.params.variation.as_dict() if b.params.variation is not None else None),
+            "bench_variation": variation.as_dict() if variation is not None else None,
         })
         if self.cfg.out_dir is not None:
             (Path(self.cfg.out_dir) / "plant_summary.json").write_text(json.dumps(summary, indent=2, default=str))

@@ -335,8 +335,10 @@ def main(argv=None) -> int:
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     print(f"issue 10 item 2 figures ({SCENARIO}, {len(unix['full'])} firmware ticks; shared host, noisy)")
+    import brdct_common
     import plant_sim
-    print(f"build of the tick: {build}, plant physics: {plant_sim.MODE}"
+    print(f"build of the tick: {build}, plant physics and process loop: {plant_sim.MODE}, "
+          f"receive supervision: {brdct_common.MODE}"
           + (" (BRDCT_COMPILED=1: mypyc, brdct compile)" if build == "compiled"
              else " (pure Python; brdct compile + BRDCT_COMPILED=1 for mypyc)"))
     print(f"{'figure':<{w0}}  {'measured':<{w1}}  {'target':<9} baseline (same run)")

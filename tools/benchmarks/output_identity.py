@@ -86,10 +86,12 @@ def digest_two_process(scenario: str, variant: str) -> dict:
 
 
 def digest_all(runs=RUNS, max_ticks: int = 40000, two_process=()) -> dict:
+    import brdct_common
     import firmware_py
     import plant_sim
     # pure vs compiled (BRDCT_COMPILED=1) is the comparison this tool is most often run for
-    print(f"build of the tick: {firmware_py.MODE} (plant physics: {plant_sim.MODE})", file=sys.stderr, flush=True)
+    print(f"build of the tick: {firmware_py.MODE} (plant physics: {plant_sim.MODE}), "
+          f"receive supervision: {brdct_common.MODE}", file=sys.stderr, flush=True)
     out = {}
     for sc, var in runs:
         out[f"{sc}/{var}"] = d = digest_run(sc, var, max_ticks)
