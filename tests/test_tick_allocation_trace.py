@@ -17,8 +17,9 @@ brdct_common frame (application tick, codecs, receive monitor, node I/O) or a ge
   with struct.unpack_from).
 
 The trace sees Python frames only: run on the mypyc build (``BRDCT_COMPILED=1``) it checks the
-modules left pure (application.py, the codecs, rx supervision, node I/O) and passes over the
-compiled ones unseen; CI runs it on the pure build, where it sees every module.
+modules left pure (application.py, the codecs, node I/O, the plant's scenarios) and passes
+over the compiled ones (the firmware's tick modules, the plant's physics and process loop, rx
+supervision and E2E_SM) unseen; CI runs it on the pure build, where it sees every module.
 """
 from __future__ import annotations
 
