@@ -28,22 +28,18 @@ SI units: Nm, rad/s, s.
 from __future__ import annotations
 
 import math
+from .fault_monitor import FAULT_ACT_SEIZED1, FAULT_ACT_SEIZED2, FAULT_ACT_STALL1, FAULT_ACT_STALL2
 from .phases import PhaseInputs
 from .strategy import SafeStateStrategy
 
-# fault codes (fault_monitor.py) of an actuator that cannot move: which clutch it is
-SEIZE_CODES_CLUTCH1 = (26, 33)
-SEIZE_CODES_CLUTCH2 = (27, 34)
-
 _IDLE, _SYNC, _RAMP, _DONE = 0, 1, 2, 3
-STAGE_NAMES = ("idle", "sync", "ramp", "done")
 
 
 def seized_clutch(code: int) -> int:
     """Clutch (1, 2) whose actuator cannot move according to fault ``code``, else 0."""
-    if code == SEIZE_CODES_CLUTCH1[0] or code == SEIZE_CODES_CLUTCH1[1]:
+    if code == FAULT_ACT_STALL1 or code == FAULT_ACT_SEIZED1:
         return 1
-    if code == SEIZE_CODES_CLUTCH2[0] or code == SEIZE_CODES_CLUTCH2[1]:
+    if code == FAULT_ACT_STALL2 or code == FAULT_ACT_SEIZED2:
         return 2
     return 0
 
@@ -110,8 +106,7 @@ class SeizedClutchHandDown:
             self.slip_rate = 0.0
             self.locked_ticks = 0
             self.t_stage = 0.0
-            self.T_cmd = T_ps_prev
-            self._bounded(T_ps_prev, T_c)     # the request the PS has now, within the bounds
+            self._bounded(T_ps_prev, T_c)     # T_cmd: the request the PS has now, within the bounds
             if abs(slip) < self._lock_slip:
                 # locked already (seized while holding): hand down from the present request; the
                 # estimate may be the clamp's capacity (eq 34), far above what the clutch carries
@@ -170,4 +165,4 @@ class SeizedClutchHandDown:
         return T
 
 
-__all__ = ["SeizedClutchHandDown", "seized_clutch", "STAGE_NAMES"]
+__all__ = ["SeizedClutchHandDown", "seized_clutch"]
