@@ -76,7 +76,7 @@ def test_conventional_balance_observation_reads_the_bench_mu():
         ad = bench.app.control.mu_adapt
         seen = {1: None, 2: None}
         truth = {1: None, 2: None}
-        phase2 = []                                  # (k_obs, clamp weight) of clutch 2's first slip phase
+        phase2 = []                                  # k_obs of clutch 2's episodes in its first slip phase
         eps2_prev = 0
         k_prev = (ad.k1, ad.k2)
         ip = int(Phase.INERTIA_PHASE)
@@ -91,7 +91,7 @@ def test_conventional_balance_observation_reads_the_bench_mu():
             ip_seen = ip_seen or ph == ip
             ip_done = ip_done or (ip_seen and ph != ip)
             if ad.episodes2 != eps2_prev and not ip_done:
-                phase2.append((ad.k_obs2, 1.0))
+                phase2.append(ad.k_obs2)
             eps2_prev = ad.episodes2
             k_now = (ad.k1, ad.k2)
             for c in (0, 1):
@@ -106,7 +106,7 @@ def test_conventional_balance_observation_reads_the_bench_mu():
         assert seen[c] is not None and truth[c] is not None, (c, seen, truth)
     assert seen[1] == pytest.approx(truth[1], rel=0.12), (seen[1], truth[1])
     assert len(phase2) >= 2, phase2
-    k_phase2 = sum(k * w for k, w in phase2) / sum(w for _, w in phase2)
+    k_phase2 = sum(phase2) / len(phase2)
     assert k_phase2 == pytest.approx(truth[2], rel=0.12), (k_phase2, truth[2], phase2)
 
 
